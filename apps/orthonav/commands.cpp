@@ -1,0 +1,185 @@
+#include "commands.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+#include "dataset/dataset.hpp"
+#include "maps/geo_raster.hpp"
+#include "replay/replay.hpp"
+#include "score/score.hpp"
+#include "sim/simulator.hpp"
+
+namespace fs = std::filesystem;
+
+namespace orthonav::app {
+
+namespace {
+
+constexpr const char* kDemoAttribution = "Imagery (c) swisstopo (SWISSIMAGE, Ftan)";
+
+// The repo's data/ folder; ORTHONAV_DATA_DIR in the environment overrides the build-time path.
+fs::path data_dir() {
+  if (const char* env = std::getenv("ORTHONAV_DATA_DIR")) return env;
+  return ORTHONAV_DATA_DIR;
+}
+
+// "60:75" -> {60, 75}; throws CLI::ValidationError with the offending text.
+std::pair<double, double> parse_span(const std::string& text) {
+  const auto colon = text.find(':');
+  try {
+    if (colon == std::string::npos) throw std::invalid_argument("no colon");
+    size_t used = 0;
+    const double a = std::stod(text.substr(0, colon), &used);
+    const double b = std::stod(text.substr(colon + 1));
+    if (!(b > a) || a < 0) throw std::invalid_argument("order");
+    return {a, b};
+  } catch (const std::exception&) {
+    throw CLI::ValidationError("--blank", "'" + text + "' is not START:END in seconds with END > START >= 0");
+  }
+}
+
+void print_report(const replay::ReplayReport& report) {
+  if (report.frames_unreadable > 0) std::cout << "frames unreadable (skipped): " << report.frames_unreadable << "\n";
+  if (!report.has_truth) {
+    std::cout << "no ground truth in the dataset: estimates written, nothing to score\n";
+  } else {
+    std::cout << score::summary_text(report.score);
+  }
+  std::cout << "report: " << fs::absolute(report.out_dir).string() << "\n";
+}
+
+void add_sim_options(CLI::App* cmd, sim::SimConfig& cfg, std::vector<std::string>& blanks) {
+  cmd->add_option("--seed", cfg.seed, "random seed (same seed, same dataset)");
+  cmd->add_option("--duration-s", cfg.duration_s, "flight duration")->check(CLI::Range(5.0, 7200.0));
+  cmd->add_option("--altitude-m", cfg.altitude_agl_m, "height above ground")->check(CLI::Range(50.0, 3000.0));
+  cmd->add_option("--speed-mps", cfg.speed_mps, "airspeed")->check(CLI::Range(15.0, 35.0));
+  cmd->add_option("--route", cfg.route_file, "waypoint CSV (lat_deg,lon_deg[,alt_agl_m]); default: automatic route")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--blank", blanks, "cloud-covered span START:END seconds (repeatable)");
+  cmd->add_option("--season", cfg.season_strength, "seasonal/temporal change of the camera's view, 0..1")
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--wind-mps", cfg.wind_speed_mps, "wind speed")->check(CLI::Range(0.0, 25.0));
+  cmd->add_option("--wind-from-deg", cfg.wind_from_deg, "direction the wind blows from");
+  cmd->add_option("--ground-elevation-m", cfg.ground_elevation_m, "flat terrain height");
+}
+
+sim::SimConfig demo_sim_config(const fs::path& out) {
+  sim::SimConfig cfg;
+  cfg.map_path = fs::absolute(data_dir() / "swissimage_ftan" / "ftan_0p41m.tif").string();
+  cfg.route_file = (data_dir() / "demo_route.csv").string();
+  cfg.seed = 7;
+  cfg.duration_s = 180.0;
+  cfg.altitude_agl_m = 400.0;
+  cfg.speed_mps = 25.0;
+  cfg.ground_elevation_m = 1650.0;
+  cfg.season_strength = 1.0;
+  cfg.blank_spans_s = {{100.0, 110.0}};
+  cfg.out_dir = out / "dataset";
+  cfg.name = "orthonav demo: Ftan, 3 min, 400 m AGL, 25 m/s";
+  return cfg;
+}
+
+}  // namespace
+
+void add_demo(CLI::App& app, Action& action) {
+  auto* cmd = app.add_subcommand("demo", "simulate the bundled flight over the bundled orthophoto, replay and score it");
+  auto out = std::make_shared<std::string>("orthonav-demo");
+  auto cfg = std::make_shared<sim::SimConfig>();
+  cmd->add_option("--out", *out, "output folder (dataset/ and report/ inside)");
+  cmd->add_option("--seed", cfg->seed, "random seed")->default_val(7);
+  cmd->add_option("--duration-s", cfg->duration_s, "flight duration")->default_val(180.0)->check(CLI::Range(5.0, 3600.0));
+  cmd->callback([&action, out, cfg] {
+    action = [out, cfg] {
+      sim::SimConfig c = demo_sim_config(*out);
+      c.seed = cfg->seed;
+      c.duration_s = cfg->duration_s;
+      std::cout << "simulating " << c.duration_s << " s over " << c.map_path << " (seed " << c.seed << ")\n";
+      const sim::SimSummary s = sim::simulate(c);
+      std::cout << "dataset: " << s.frames << " frames, " << s.imu_samples << " IMU samples, " << s.distance_km
+                << " km -> " << fs::absolute(s.out_dir).string() << "\n";
+      replay::ReplayOptions opts;
+      opts.title = c.name + " | " + kDemoAttribution;
+      const auto report = replay::replay_dataset(s.out_dir, fs::path(*out) / "report", opts);
+      print_report(report);
+      std::cout << kDemoAttribution << "\n";
+      return 0;
+    };
+  });
+}
+
+void add_simulate(CLI::App& app, Action& action) {
+  auto* cmd = app.add_subcommand("simulate", "simulate a flight over a georeferenced map and write a replay dataset");
+  auto cfg = std::make_shared<sim::SimConfig>();
+  auto blanks = std::make_shared<std::vector<std::string>>();
+  auto out = std::make_shared<std::string>();
+  cmd->add_option("--map", cfg->map_path, "imagery the estimator will match against (GeoTIFF/VRT)")
+      ->required()->check(CLI::ExistingFile);
+  cmd->add_option("--render-from", cfg->render_from_path, "imagery the camera sees (default: the map)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--out", *out, "dataset folder to write")->required();
+  add_sim_options(cmd, *cfg, *blanks);
+  cmd->callback([&action, cfg, blanks, out] {
+    action = [cfg, blanks, out] {
+      sim::SimConfig c = *cfg;
+      for (const auto& b : *blanks) c.blank_spans_s.push_back(parse_span(b));
+      c.out_dir = *out;
+      const sim::SimSummary s = sim::simulate(c);
+      std::cout << "wrote " << s.frames << " frames, " << s.imu_samples << " IMU samples, " << s.distance_km
+                << " km flown to " << fs::absolute(s.out_dir).string() << "\n";
+      return 0;
+    };
+  });
+}
+
+void add_replay(CLI::App& app, Action& action) {
+  auto* cmd = app.add_subcommand("replay", "run the estimator over a recorded or simulated flight and score it");
+  auto dir = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto opts = std::make_shared<replay::ReplayOptions>();
+  cmd->add_option("dataset", *dir, "dataset folder (flight.yaml + frames.csv, or geotagged JPEGs)")
+      ->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--map", opts->map_override, "map to match against instead of the dataset's")->check(CLI::ExistingFile);
+  cmd->add_option("--out", *out, "where to write estimates and the report (default: <dataset>/replay)");
+  cmd->callback([&action, dir, out, opts] {
+    action = [dir, out, opts] {
+      const fs::path out_dir = out->empty() ? fs::path(*dir) / "replay" : fs::path(*out);
+      print_report(replay::replay_dataset(*dir, out_dir, *opts));
+      return 0;
+    };
+  });
+}
+
+void add_score(CLI::App& app, Action& action) {
+  auto* cmd = app.add_subcommand("score", "score estimates.csv of a run against a dataset's ground truth");
+  auto run_dir = std::make_shared<std::string>();
+  auto truth_dir = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto map = std::make_shared<std::string>();
+  cmd->add_option("run", *run_dir, "folder with estimates.csv (and timings.json)")->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--truth", *truth_dir, "dataset folder with truth.csv")->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--out", *out, "report folder (default: the run folder)");
+  cmd->add_option("--map", *map, "map drawn under the track")->check(CLI::ExistingFile);
+  cmd->callback([&action, run_dir, truth_dir, out, map] {
+    action = [run_dir, truth_dir, out, map] {
+      const fs::path run(*run_dir);
+      const auto estimates = score::read_estimates_csv(run / "estimates.csv");
+      score::RunTimings timings;
+      if (fs::exists(run / "timings.json")) timings = score::read_timings_json(run / "timings.json");
+      const auto truth = dataset::load_truth(*truth_dir);
+      if (truth.empty()) throw std::runtime_error(*truth_dir + ": no truth.csv (nor geotagged JPEGs) to score against");
+      const score::Score s = score::compute_score(estimates, truth, timings);
+      std::unique_ptr<maps::GeoRaster> raster;
+      if (!map->empty()) raster = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(*map, {.target_gsd_m = 2.0}));
+      const fs::path out_dir = out->empty() ? run : fs::path(*out);
+      score::write_report(out_dir, s, raster.get(), "orthonav score");
+      std::cout << score::summary_text(s) << "report: " << fs::absolute(out_dir).string() << "\n";
+      return 0;
+    };
+  });
+}
+
+}  // namespace orthonav::app

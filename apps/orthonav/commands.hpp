@@ -1,0 +1,19 @@
+// The orthonav command line: one executable, one subcommand per job. Each command validates its
+// options, runs, prints a short result and returns a process exit code.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include <functional>
+
+namespace orthonav::app {
+
+using Action = std::function<int()>;
+
+// Each registers its subcommand on `app` and sets `action` to run when it is selected.
+void add_demo(CLI::App& app, Action& action);
+void add_simulate(CLI::App& app, Action& action);
+void add_replay(CLI::App& app, Action& action);
+void add_score(CLI::App& app, Action& action);
+
+}  // namespace orthonav::app

@@ -1,0 +1,11 @@
+# Benchmarks print figures on demand; they are never part of the test run.
+find_package(benchmark REQUIRED)
+file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${bench_sources})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE orthonav_replay orthonav_sim orthonav_score orthonav_dataset
+    orthonav_estimation orthonav_maps orthonav_geo benchmark::benchmark orthonav_warnings)
+  target_compile_definitions(${name} PRIVATE ORTHONAV_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    ORTHONAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endforeach()

@@ -1,0 +1,69 @@
+// The estimator interface the service and replay drive: timestamped sensor inputs in, the
+// estimate valid at a requested time out. Time is always passed in (t_s on the flight's clock),
+// so a recorded flight replays bit for bit.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "geo/geo.hpp"
+
+namespace orthonav::estimation {
+
+struct ImuInput {
+  double t_s = 0.0;
+  Eigen::Vector3d gyro_radps = Eigen::Vector3d::Zero();  // body FRD
+  Eigen::Vector3d accel_mps2 = Eigen::Vector3d::Zero();  // specific force, body FRD
+};
+
+// Attitude as the autopilot's AHRS reports it (3-2-1 Euler).
+struct AttitudeInput {
+  double t_s = 0.0;
+  double roll_rad = 0.0, pitch_rad = 0.0, yaw_rad = 0.0;
+};
+
+struct AltitudeInput {
+  double t_s = 0.0;
+  double alt_m = 0.0;  // same reference as the initial fix
+};
+
+struct InitialFix {
+  double t_s = 0.0;
+  geo::LatLonAlt position;
+  double sigma_h_m = 5.0;
+  Eigen::Vector3d v_ned_mps = Eigen::Vector3d::Zero();
+  double sigma_v_mps = 1.0;
+};
+
+// A camera frame as it reaches the estimator (the image is not owned).
+struct FrameInput {
+  double t_s = 0.0;
+  cv::Mat image;
+};
+
+struct NavEstimate {
+  double t_s = 0.0;
+  bool valid = false;            // false: nothing trustworthy to send (GPS_INPUT stops)
+  geo::LatLonAlt position;
+  Eigen::Vector3d v_ned_mps = Eigen::Vector3d::Zero();
+  double horiz_sigma_m = 0.0;    // 1-sigma per horizontal axis, combined: sqrt(sx^2 + sy^2)
+  std::string source;            // "init", "dr", "vo", "sat", "hint"
+};
+
+class Estimator {
+ public:
+  virtual ~Estimator() = default;
+  virtual std::string name() const = 0;
+  virtual void initialize(const InitialFix& fix) = 0;
+  virtual void on_imu(const ImuInput& imu) = 0;
+  virtual void on_attitude(const AttitudeInput& att) = 0;
+  virtual void on_altitude(const AltitudeInput& alt) = 0;
+  virtual void on_frame(const FrameInput& frame) = 0;
+  // The state extrapolated to t_s (>= the last input time).
+  virtual NavEstimate estimate_at(double t_s) const = 0;
+};
+
+}  // namespace orthonav::estimation
