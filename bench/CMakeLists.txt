@@ -4,7 +4,7 @@ file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cp
 foreach(src ${bench_sources})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE orthonav_replay orthonav_sim orthonav_score orthonav_dataset
+  target_link_libraries(${name} PRIVATE orthonav_service orthonav_fc orthonav_link orthonav_mavlink orthonav_vision orthonav_pipeline orthonav_replay orthonav_sim orthonav_score orthonav_dataset
     orthonav_estimation orthonav_maps orthonav_geo benchmark::benchmark orthonav_warnings)
   target_compile_definitions(${name} PRIVATE ORTHONAV_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
     ORTHONAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -9,7 +9,12 @@ PACKAGES=(
   libyaml-cpp-dev libcli11-dev libspdlog-dev nlohmann-json3-dev
   libexif-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  clang libclang-rt-14-dev   # libFuzzer + sanitizers for the MAVLink parser fuzz test
 )
+
+# The MAVLink tables are generated with python3; the link tests' peer (node-mavlink) needs Node.js.
+command -v python3 >/dev/null 2>&1 || PACKAGES+=(python3)
+command -v node >/dev/null 2>&1 || PACKAGES+=(nodejs npm)
 
 missing=()
 for p in "${PACKAGES[@]}"; do

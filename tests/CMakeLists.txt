@@ -6,11 +6,16 @@ file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(src ${test_sources})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE orthonav_replay orthonav_sim orthonav_score orthonav_dataset
-    orthonav_estimation orthonav_maps orthonav_geo GTest::gtest_main orthonav_warnings)
+  add_dependencies(${name} orthonav)  # CLI tests run the real executable
+  target_link_libraries(${name} PRIVATE orthonav_service orthonav_fc orthonav_link orthonav_mavlink orthonav_vision orthonav_pipeline orthonav_replay orthonav_sim orthonav_score orthonav_dataset
+    orthonav_estimation orthonav_maps orthonav_geo GDAL::GDAL nlohmann_json::nlohmann_json GTest::gtest_main orthonav_warnings)
   target_compile_definitions(${name} PRIVATE
     ORTHONAV_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
     ORTHONAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     ORTHONAV_CLI="$<TARGET_FILE:orthonav>")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} TEST_PREFIX "${name}." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
+
+# MAVLink parser under libFuzzer + ASan + UBSan for a bounded time (skipped when clang is missing).
+add_test(NAME fuzz_mavlink_parser COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh 60 ${CMAKE_BINARY_DIR}/fuzz)
+set_tests_properties(fuzz_mavlink_parser PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77 LABELS fuzz)

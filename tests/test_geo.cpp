@@ -41,7 +41,7 @@ TEST(LocalFrame, NorthEastDownOfAKnownOffset) {
 
 TEST(LocalFrame, RoundTripIsExact) {
   const LocalFrame frame({-33.9, 151.2, 40.0});
-  for (const Eigen::Vector3d p : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(2500, -3100, -400),
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(2500, -3100, -400),
                                   Eigen::Vector3d(-15000, 20000, 10)}) {
     EXPECT_LT((frame.to_ned(frame.from_ned(p)) - p).norm(), 1e-6);
     EXPECT_LT((frame.to_enu(frame.from_enu(p)) - p).norm(), 1e-6);

@@ -95,7 +95,7 @@ TEST(GeoRaster, BundledFtanOrthophoto) {
 
 TEST(GeoRaster, DecimatedReadKeepsGeoreference) {
   const auto full = maps::GeoRaster::open(kFtan);
-  const auto coarse = maps::GeoRaster::open(kFtan, {.target_gsd_m = 2.0});
+  const auto coarse = maps::GeoRaster::open(kFtan, maps::RasterOpenOptions{2.0, ""});
   EXPECT_NEAR(coarse.native_gsd_m(), 2.0, 0.1);
   const geo::LatLon c = full.bounds().center();
   const cv::Point2d pf = full.pixel_at(c), pc = coarse.pixel_at(c);
@@ -161,7 +161,7 @@ TEST(GeoRaster, PlainImageWithWorldFile) {
         }
       },
       maps::MapError);
-  const auto map = maps::GeoRaster::open((dir / "ortho.png").string(), {.crs_if_missing = "EPSG:32632"});
+  const auto map = maps::GeoRaster::open((dir / "ortho.png").string(), maps::RasterOpenOptions{0.0, "EPSG:32632"});
   const geo::LatLon dot = utm_to_latlon(e0 + 2.0 * 120 + 1.0, n0 - 2.0 * 80 - 1.0);
   const cv::Point2d px = map.pixel_at(dot);
   EXPECT_NEAR(px.x, 120.0, 1e-6);

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <map>
 #include <sstream>
 
 #include "dataset/dataset.hpp"
@@ -49,6 +50,14 @@ void print_report(const replay::ReplayReport& report) {
   } else {
     std::cout << score::summary_text(report.score);
   }
+  if (report.fixes) {
+    const auto& f = *report.fixes;
+    std::cout << "satellite matching: " << f.matches_tried << " tried, " << f.fixes << " fixes (" << f.fused
+              << " fused), false fixes (>30 m) " << f.false_fixes << " (" << f.false_fused
+              << " fused), fix error median " << f.median_error_m << " m, p95 " << f.p95_error_m << " m, max "
+              << f.max_error_m << " m; re-localization requests " << f.relocalization_requests << "\n";
+  }
+  std::cout << "estimator: " << report.estimator_name << "\n";
   std::cout << "report: " << fs::absolute(report.out_dir).string() << "\n";
 }
 
@@ -102,7 +111,7 @@ void add_demo(CLI::App& app, Action& action) {
       std::cout << "dataset: " << s.frames << " frames, " << s.imu_samples << " IMU samples, " << s.distance_km
                 << " km -> " << fs::absolute(s.out_dir).string() << "\n";
       replay::ReplayOptions opts;
-      opts.title = c.name + " | " + kDemoAttribution;
+      opts.title = c.name + "\n" + kDemoAttribution;
       const auto report = replay::replay_dataset(s.out_dir, fs::path(*out) / "report", opts);
       print_report(report);
       std::cout << kDemoAttribution << "\n";
@@ -127,6 +136,9 @@ void add_simulate(CLI::App& app, Action& action) {
       sim::SimConfig c = *cfg;
       for (const auto& b : *blanks) c.blank_spans_s.push_back(parse_span(b));
       c.out_dir = *out;
+      // flight.yaml stores the map path; relative paths there are read against the dataset folder.
+      c.map_path = fs::absolute(c.map_path).string();
+      if (!c.render_from_path.empty()) c.render_from_path = fs::absolute(c.render_from_path).string();
       const sim::SimSummary s = sim::simulate(c);
       std::cout << "wrote " << s.frames << " frames, " << s.imu_samples << " IMU samples, " << s.distance_km
                 << " km flown to " << fs::absolute(s.out_dir).string() << "\n";
@@ -144,6 +156,9 @@ void add_replay(CLI::App& app, Action& action) {
       ->required()->check(CLI::ExistingDirectory);
   cmd->add_option("--map", opts->map_override, "map to match against instead of the dataset's")->check(CLI::ExistingFile);
   cmd->add_option("--out", *out, "where to write estimates and the report (default: <dataset>/replay)");
+  cmd->add_option("--estimator", opts->estimator, "full (ESKF + VO + satellite matching) or dr (IMU baseline)")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, replay::EstimatorKind>{
+          {"full", replay::EstimatorKind::kFull}, {"dr", replay::EstimatorKind::kDeadReckoning}}));
   cmd->callback([&action, dir, out, opts] {
     action = [dir, out, opts] {
       const fs::path out_dir = out->empty() ? fs::path(*dir) / "replay" : fs::path(*out);
@@ -173,7 +188,7 @@ void add_score(CLI::App& app, Action& action) {
       if (truth.empty()) throw std::runtime_error(*truth_dir + ": no truth.csv (nor geotagged JPEGs) to score against");
       const score::Score s = score::compute_score(estimates, truth, timings);
       std::unique_ptr<maps::GeoRaster> raster;
-      if (!map->empty()) raster = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(*map, {.target_gsd_m = 2.0}));
+      if (!map->empty()) raster = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(*map, maps::RasterOpenOptions{2.0, ""}));
       const fs::path out_dir = out->empty() ? run : fs::path(*out);
       score::write_report(out_dir, s, raster.get(), "orthonav score");
       std::cout << score::summary_text(s) << "report: " << fs::absolute(out_dir).string() << "\n";

@@ -2,12 +2,16 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <fstream>
 #include <map>
 
 #include "estimation/dead_reckoning.hpp"
 #include "geo/attitude.hpp"
 #include "maps/geo_raster.hpp"
+#include "pipeline/nav_pipeline.hpp"
 
 namespace orthonav::replay {
 
@@ -42,9 +46,60 @@ score::Estimate to_record(const estimation::NavEstimate& e) {
 
 }  // namespace
 
-std::unique_ptr<estimation::Estimator> make_default_estimator() {
-  return std::make_unique<estimation::DeadReckoningEstimator>();
+std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& ds,
+                                                      std::shared_ptr<const maps::MapSource> map) {
+  if (kind == EstimatorKind::kDeadReckoning) return std::make_unique<estimation::DeadReckoningEstimator>();
+  pipeline::PipelineConfig cfg;
+  cfg.camera = ds.flight.camera;
+  cfg.ground_elevation_m = ds.flight.ground_elevation_m;
+  return std::make_unique<pipeline::NavPipeline>(cfg, std::move(map));
 }
+
+namespace {
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const size_t i = static_cast<size_t>(pos);
+  const double f = pos - static_cast<double>(i);
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+// Every fix the matcher produced, against the truth at its frame time (written to fixes.csv).
+FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dataset::TruthRecord>& truth,
+                           const std::filesystem::path& csv) {
+  constexpr double kFalseFixM = 30.0;
+  FixSummary s;
+  s.matches_tried = static_cast<int>(p.stats().matches_tried);
+  s.relocalization_requests = static_cast<int>(p.stats().relocalization_requests);
+  std::ofstream out(csv);
+  out << "t_s,lat_deg,lon_deg,sigma_m,fused,error_m\n";
+  std::vector<double> errors;
+  for (const auto& f : p.fixes()) {
+    auto it = std::lower_bound(truth.begin(), truth.end(), f.t_frame_s - 1e-3,
+                               [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
+    if (it == truth.end() || std::abs(it->t_s - f.t_frame_s) > 1e-3) continue;
+    const double err = geo::distance_m(f.position, {it->position.lat_deg, it->position.lon_deg});
+    ++s.fixes;
+    if (f.fused) ++s.fused;
+    if (err > kFalseFixM) {
+      ++s.false_fixes;
+      if (f.fused) ++s.false_fused;
+    }
+    errors.push_back(err);
+    char line[160];
+    std::snprintf(line, sizeof line, "%.6f,%.9f,%.9f,%.3f,%d,%.3f\n", f.t_frame_s, f.position.lat_deg,
+                  f.position.lon_deg, f.sigma_m, f.fused ? 1 : 0, err);
+    out << line;
+  }
+  s.median_error_m = percentile(errors, 0.5);
+  s.p95_error_m = percentile(errors, 0.95);
+  s.max_error_m = errors.empty() ? 0.0 : *std::max_element(errors.begin(), errors.end());
+  return s;
+}
+
+}  // namespace
 
 RunResult run(const dataset::Dataset& ds, estimation::Estimator& estimator) {
   RunResult result;
@@ -102,9 +157,22 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   dataset::Dataset ds = dataset::load_dataset(dataset_dir);
   if (!options.map_override.empty()) ds.flight.map = std::filesystem::absolute(options.map_override).string();
 
-  auto estimator = make_default_estimator();
+  std::shared_ptr<const maps::MapSource> map;
+  if (!ds.flight.map.empty() && options.estimator == EstimatorKind::kFull) {
+    map = std::make_shared<maps::GeoRaster>(maps::GeoRaster::open(ds.map_path().string()));
+  } else if (options.estimator == EstimatorKind::kFull) {
+    spdlog::warn("no map for this dataset (give --map): running IMU + visual odometry only");
+  }
+  auto estimator = make_estimator(options.estimator, ds, map);
   spdlog::info("replay: {} frames, {} IMU samples, estimator: {}", ds.frames.size(), ds.imu.size(), estimator->name());
   RunResult run_result = run(ds, *estimator);
+  auto* nav = dynamic_cast<pipeline::NavPipeline*>(estimator.get());
+  if (nav) {
+    const auto& st = nav->stats();
+    run_result.timings.stages.push_back({"vo", st.vo_ms_total, st.frames, st.vo_ms_max});
+    run_result.timings.stages.push_back({"match", st.match_ms_total, st.matches_tried, st.match_ms_max});
+    for (const auto& e : nav->take_events()) spdlog::debug("pipeline: {}", e);
+  }
 
   std::filesystem::create_directories(out_dir);
   score::write_estimates_csv(out_dir / "estimates.csv", run_result.estimates);
@@ -113,6 +181,7 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   ReplayReport report;
   report.out_dir = out_dir;
   report.frames_unreadable = run_result.frames_unreadable;
+  report.estimator_name = estimator->name();
 
   // Truth is read only now, after the estimator is done with the flight.
   const auto truth = dataset::load_truth(dataset_dir);
@@ -120,15 +189,16 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   if (!report.has_truth) return report;
 
   report.score = score::compute_score(run_result.estimates, truth, run_result.timings);
-  std::unique_ptr<maps::GeoRaster> map;
+  if (nav && map) report.fixes = summarize_fixes(*nav, truth, out_dir / "fixes.csv");
+  std::unique_ptr<maps::GeoRaster> background;
   if (!ds.flight.map.empty()) {
     try {
-      map = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(ds.map_path().string(), {.target_gsd_m = 2.0}));
+      background = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(ds.map_path().string(), maps::RasterOpenOptions{2.0, ""}));
     } catch (const maps::MapError& e) {
       spdlog::warn("report drawn without a map background: {}", e.what());
     }
   }
-  score::write_report(out_dir, report.score, map.get(), options.title.empty() ? ds.flight.name : options.title);
+  score::write_report(out_dir, report.score, background.get(), options.title.empty() ? ds.flight.name : options.title);
   return report;
 }
 

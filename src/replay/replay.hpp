@@ -5,11 +5,13 @@
 
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "dataset/dataset.hpp"
 #include "estimation/estimator.hpp"
+#include "maps/map_source.hpp"
 #include "score/score.hpp"
 
 namespace orthonav::replay {
@@ -23,9 +25,26 @@ struct RunResult {
 // Feeds IMU, autopilot attitude/altitude and frames to `estimator` in time order. Never reads truth.
 RunResult run(const dataset::Dataset& dataset, estimation::Estimator& estimator);
 
+enum class EstimatorKind {
+  kFull,           // ESKF + visual odometry + satellite matching (the product)
+  kDeadReckoning,  // the IMU dead-reckoning baseline, for comparison
+};
+
 struct ReplayOptions {
   std::string map_override;   // --map; empty = the dataset's flight.yaml map
   std::string title;          // report title (attribution appended by callers)
+  EstimatorKind estimator = EstimatorKind::kFull;
+};
+
+// How the satellite fixes the pipeline produced compare with truth (issue figures: hit rate, false fixes).
+struct FixSummary {
+  int matches_tried = 0;
+  int fixes = 0;            // matcher said "fix"
+  int fused = 0;            // the filter accepted it
+  int false_fixes = 0;      // fixes more than 30 m from truth
+  int false_fused = 0;      // ... that the filter accepted anyway
+  double median_error_m = 0.0, p95_error_m = 0.0, max_error_m = 0.0;
+  int relocalization_requests = 0;
 };
 
 struct ReplayReport {
@@ -33,6 +52,8 @@ struct ReplayReport {
   std::filesystem::path out_dir;
   bool has_truth = false;
   long frames_unreadable = 0;
+  std::string estimator_name;
+  std::optional<FixSummary> fixes;  // when the estimator matched against a map
 };
 
 // The `orthonav replay` job: load, run the default estimator, write estimates.csv, timings.json
@@ -40,7 +61,8 @@ struct ReplayReport {
 ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std::filesystem::path& out_dir,
                             const ReplayOptions& options);
 
-// The estimator `replay` and `demo` use today.
-std::unique_ptr<estimation::Estimator> make_default_estimator();
+// The estimator for a dataset: the full pipeline (map may be null: VO + IMU only) or the baseline.
+std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& dataset,
+                                                      std::shared_ptr<const maps::MapSource> map);
 
 }  // namespace orthonav::replay

@@ -1,0 +1,290 @@
+// `orthonav run` (the live service against an autopilot) and `orthonav mavlink dump` (decode a
+// raw capture, a .tlog or a live connection to JSON lines).
+#include <spdlog/async.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <optional>
+#include <sstream>
+#include <thread>
+
+#include "commands.hpp"
+#include "fc/clock.hpp"
+#include "link/connection.hpp"
+#include "link/link.hpp"
+#include "mavlink/json_codec.hpp"
+#include "mavlink/parser.hpp"
+#include "mavlink/signing.hpp"
+#include "mavlink/tlog_reader.hpp"
+#include "service/service.hpp"
+
+namespace fs = std::filesystem;
+
+namespace orthonav::app {
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_signal(int) { g_stop.store(true); }
+
+void install_signal_handlers() {
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  std::signal(SIGPIPE, SIG_IGN);  // a vanished stdout reader must not kill the flight service
+}
+
+// Logs go to stderr through a background thread that overwrites the oldest line rather than block:
+// a stalled terminal or journal can never hold up the link threads. stdout stays machine-readable.
+void use_nonblocking_stderr_logging() {
+  const auto level = spdlog::default_logger()->level();
+  spdlog::init_thread_pool(8192, 1);
+  auto sink = std::make_shared<spdlog::sinks::stderr_color_sink_mt>();
+  auto logger = std::make_shared<spdlog::async_logger>("orthonav", sink, spdlog::thread_pool(),
+                                                       spdlog::async_overflow_policy::overrun_oldest);
+  logger->set_level(level);
+  logger->set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
+  spdlog::set_default_logger(logger);
+}
+
+service::InitPosition parse_init(const std::string& text) {
+  std::stringstream ss(text);
+  std::string part;
+  std::vector<double> v;
+  try {
+    while (std::getline(ss, part, ',')) {
+      std::size_t used = 0;
+      v.push_back(std::stod(part, &used));
+      if (used != part.size()) throw std::invalid_argument("junk");
+    }
+  } catch (const std::exception&) {
+    v.clear();
+  }
+  if (v.size() != 3 || !(std::fabs(v[0]) <= 90.0) || !(std::fabs(v[1]) <= 180.0) || !(v[2] > -500.0 && v[2] < 20000.0))
+    throw CLI::ValidationError("--init", "'" + text + "' is not LAT,LON,ALT_MSL (degrees, degrees, metres above sea level)");
+  return {v[0], v[1], v[2]};
+}
+
+std::optional<mavlink::SigningKey> signing_key(const std::string& hex, const std::string& passphrase) {
+  if (!hex.empty()) return mavlink::SigningKey::from_hex(hex);
+  if (!passphrase.empty()) return mavlink::SigningKey::from_passphrase(passphrase);
+  return std::nullopt;
+}
+
+struct DumpCounts {
+  uint64_t messages = 0;
+  uint64_t bad_signature = 0;
+};
+
+void print_frame(const mavlink::Frame& f, std::optional<uint64_t> t_us, mavlink::SignatureVerifier* verifier,
+                 DumpCounts& counts) {
+  auto j = mavlink::frame_to_json(f, t_us);
+  if (verifier && f.is_signed) {
+    const bool ok = verifier->check(f) == mavlink::SignatureCheck::kOk;
+    if (!ok) ++counts.bad_signature;
+    j["signature_ok"] = ok;
+  }
+  std::cout << mavlink::dump_line(j) << '\n';
+  ++counts.messages;
+}
+
+template <class C>
+void print_summary(const char* what, const C& c, const DumpCounts& d) {
+  std::cerr << "dump: " << d.messages << " messages from " << what << "; skipped: " << c.garbage_bytes
+            << " garbage bytes, " << c.bad_crc << " bad CRC, " << c.unknown_msgid << " unknown message id, "
+            << c.bad_length << " bad length, " << c.bad_incompat << " unsupported incompat flags";
+  if (d.bad_signature) std::cerr << ", " << d.bad_signature << " bad signatures";
+  std::cerr << "\n";
+}
+
+struct DumpOptions {
+  std::string input;
+  std::string format = "auto";
+  uint64_t count = 0;
+  double duration_s = 0.0;
+  std::string key_hex, passphrase;
+};
+
+int dump_file(const DumpOptions& o, mavlink::SignatureVerifier* verifier) {
+  std::ifstream in(o.input, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot read '" + o.input + "'");
+  const bool tlog = o.format == "tlog" || (o.format == "auto" && fs::path(o.input).extension() == ".tlog");
+  DumpCounts d;
+  std::vector<char> buf(1 << 16);
+  mavlink::Parser parser;
+  mavlink::TlogReader reader;
+  bool done = false;
+  while (!done && in) {
+    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    const auto n = static_cast<std::size_t>(in.gcount());
+    if (n == 0) break;
+    const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(buf.data()), n);
+    if (tlog) {
+      reader.push(bytes, [&](uint64_t t_us, const mavlink::Frame& f) {
+        if (done) return;
+        print_frame(f, t_us, verifier, d);
+        done = o.count && d.messages >= o.count;
+      });
+    } else {
+      parser.push(bytes, [&](const mavlink::Frame& f) {
+        if (done) return;
+        print_frame(f, std::nullopt, verifier, d);
+        done = o.count && d.messages >= o.count;
+      });
+    }
+  }
+  // Frames queued behind a false start at the very end of the file come out here.
+  if (tlog) {
+    reader.finish([&](uint64_t t_us, const mavlink::Frame& f) {
+      if (!(o.count && d.messages >= o.count)) print_frame(f, t_us, verifier, d);
+    });
+  } else {
+    parser.flush([&](const mavlink::Frame& f) {
+      if (!(o.count && d.messages >= o.count)) print_frame(f, std::nullopt, verifier, d);
+    });
+  }
+  std::cout.flush();
+  if (tlog) print_summary(o.input.c_str(), reader.counters(), d);
+  else print_summary(o.input.c_str(), parser.counters(), d);
+  return 0;
+}
+
+int dump_live(const DumpOptions& o, mavlink::SignatureVerifier* verifier) {
+  const auto spec = link::parse_connection(o.input);
+  install_signal_handlers();
+  use_nonblocking_stderr_logging();
+  DumpCounts d;
+  mavlink::Parser parser;
+  std::atomic<bool> enough{false};
+  std::mutex out_mutex;
+  std::chrono::steady_clock::time_point last_bytes{};
+  link::LinkOptions lo;
+  lo.name = "dump";
+  link::Link lk(link::make_transport(spec), lo, [&](std::span<const uint8_t> b, auto arrival) {
+    last_bytes = arrival;
+    const auto t_us = static_cast<uint64_t>(std::max<int64_t>(fc::to_unix_us(std::chrono::system_clock::now()), 0));
+    std::lock_guard l(out_mutex);
+    parser.push(b, [&](const mavlink::Frame& f) {
+      if (enough.load()) return;
+      print_frame(f, t_us, verifier, d);
+      if (o.count && d.messages >= o.count) enough.store(true);
+    });
+    std::cout.flush();
+  }, {}, [&](std::chrono::steady_clock::time_point now) {
+    // Quiet for 200 ms: frames waiting behind a false start come out now.
+    if (now - last_bytes < std::chrono::milliseconds(200)) return;
+    const auto t_us = static_cast<uint64_t>(std::max<int64_t>(fc::to_unix_us(std::chrono::system_clock::now()), 0));
+    std::lock_guard l(out_mutex);
+    if (parser.buffered() == 0) return;
+    parser.flush([&](const mavlink::Frame& f) {
+      if (!enough.load()) print_frame(f, t_us, verifier, d);
+    });
+    std::cout.flush();
+  });
+  lk.start();
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!g_stop.load() && !enough.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (o.duration_s > 0 && std::chrono::steady_clock::now() - t0 >= std::chrono::duration<double>(o.duration_s)) break;
+  }
+  lk.stop();
+  std::lock_guard l(out_mutex);
+  print_summary(o.input.c_str(), parser.counters(), d);
+  spdlog::shutdown();
+  return 0;
+}
+
+}  // namespace
+
+void add_run(CLI::App& app, Action& action) {
+  auto* cmd = app.add_subcommand("run", "run the live link to the autopilot: heartbeat, sensor ingest, GPS_INPUT, "
+                                        "telemetry and commands (Ctrl-C / SIGTERM stop it)");
+  auto cfg = std::make_shared<service::ServiceConfig>();
+  auto init = std::make_shared<std::string>();
+  auto key_hex = std::make_shared<std::string>();
+  auto passphrase = std::make_shared<std::string>();
+  auto no_streams = std::make_shared<bool>(false);
+  auto sysid = std::make_shared<int>(0), compid = std::make_shared<int>(191), ap_sysid = std::make_shared<int>(0),
+       gps_id = std::make_shared<int>(0), link_id = std::make_shared<int>(0), rt = std::make_shared<int>(10);
+  cmd->add_option("--fc", cfg->fc_connection,
+                  "autopilot connection: serial:/dev/ttyTHS1:921600, udp://0.0.0.0:14550 (listen), "
+                  "udpout://HOST:PORT, tcp://127.0.0.1:5760 (SITL)")
+      ->required();
+  cmd->add_option("--init", *init, "start position LAT,LON,ALT_MSL instead of the autopilot's GLOBAL_POSITION_INT");
+  cmd->add_option("--gps-rate-hz", cfg->fc.gps.rate_hz, "GPS_INPUT rate")->default_val(10.0)->check(CLI::Range(5.0, 10.0));
+  cmd->add_option("--gps-id", *gps_id, "GPS_INPUT gps_id: zero-based instance whose GPSn_TYPE is 14")
+      ->default_val(0)->check(CLI::Range(0, 255));
+  cmd->add_option("--sysid", *sysid, "our MAVLink system id (0: the autopilot's)")->default_val(0)->check(CLI::Range(0, 255));
+  cmd->add_option("--compid", *compid, "our component id (191 = onboard computer)")->default_val(191)->check(CLI::Range(1, 255));
+  cmd->add_option("--autopilot-sysid", *ap_sysid, "only talk to this autopilot (0: the first heard)")
+      ->default_val(0)->check(CLI::Range(0, 255));
+  cmd->add_option("--autopilot-timeout-s", cfg->fc.autopilot_timeout_s, "declare the autopilot lost after this silence")
+      ->default_val(3.0)->check(CLI::Range(1.0, 60.0));
+  cmd->add_flag("--no-stream-requests", *no_streams, "do not send SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM");
+  auto* k = cmd->add_option("--signing-key", *key_hex, "MAVLink 2 signing key, 64 hex digits");
+  cmd->add_option("--signing-passphrase", *passphrase, "MAVLink 2 signing passphrase (key = SHA-256, as Mission Planner)")
+      ->excludes(k);
+  cmd->add_option("--signing-link-id", *link_id, "link id in our signatures")->default_val(0)->check(CLI::Range(0, 255));
+  cmd->add_flag("--accept-unsigned", cfg->fc.accept_unsigned, "with signing: still accept unsigned incoming frames");
+  cmd->add_option("--tlog", cfg->fc.tlog_path, "record the link (both directions) to this .tlog");
+  cmd->add_option("--status-every-s", cfg->status_every_s, "print a JSON status line this often (0: only at exit)")
+      ->default_val(5.0)->check(CLI::Range(0.0, 3600.0));
+  cmd->add_option("--duration-s", cfg->duration_s, "stop after this long (0: run until stopped)")
+      ->default_val(0.0)->check(CLI::Range(0.0, 1e7));
+  cmd->add_option("--realtime-priority", *rt, "SCHED_FIFO priority for the GPS_INPUT timer (0: normal scheduling)")
+      ->default_val(10)->check(CLI::Range(0, 99));
+  cmd->callback([&action, cfg, init, key_hex, passphrase, no_streams, sysid, compid, ap_sysid, gps_id, link_id, rt] {
+    action = [=] {
+      service::ServiceConfig c = *cfg;
+      if (!init->empty()) c.init = parse_init(*init);
+      c.fc.sysid = static_cast<uint8_t>(*sysid);
+      c.fc.compid = static_cast<uint8_t>(*compid);
+      c.fc.autopilot_sysid = static_cast<uint8_t>(*ap_sysid);
+      c.fc.gps.gps_id = static_cast<uint8_t>(*gps_id);
+      c.fc.gps.realtime_priority = *rt;
+      c.fc.request_streams = !*no_streams;
+      c.fc.signing_key = signing_key(*key_hex, *passphrase);
+      c.fc.signing_link_id = static_cast<uint8_t>(*link_id);
+      link::parse_connection(c.fc_connection);  // fail before anything starts, with the accepted forms
+      install_signal_handlers();
+      use_nonblocking_stderr_logging();
+      const int rc = service::run_service(c, g_stop);
+      spdlog::shutdown();
+      return rc;
+    };
+  });
+}
+
+void add_mavlink(CLI::App& app, Action& action) {
+  auto* group = app.add_subcommand("mavlink", "MAVLink tools for integrators");
+  group->require_subcommand(1);
+  auto* cmd = group->add_subcommand(
+      "dump", "decode a raw byte capture, a .tlog, or a live connection to JSON lines (one message per line)");
+  auto o = std::make_shared<DumpOptions>();
+  cmd->add_option("input", o->input, "file (raw bytes or .tlog) or connection (udp://, udpout://, tcp://, serial:)")
+      ->required();
+  cmd->add_option("--format", o->format, "file format")->default_val("auto")->check(CLI::IsMember({"auto", "raw", "tlog"}));
+  cmd->add_option("--count", o->count, "stop after this many messages (0: all)")->default_val(0);
+  cmd->add_option("--duration-s", o->duration_s, "live input: stop after this long (0: until Ctrl-C)")->default_val(0.0);
+  auto* k = cmd->add_option("--signing-key", o->key_hex, "verify signed frames with this key (64 hex digits)");
+  cmd->add_option("--signing-passphrase", o->passphrase, "verify signed frames with the key of this passphrase")->excludes(k);
+  cmd->callback([&action, o] {
+    action = [o] {
+      std::optional<mavlink::SignatureVerifier> verifier;
+      if (auto key = signing_key(o->key_hex, o->passphrase)) verifier.emplace(*key);
+      mavlink::SignatureVerifier* v = verifier ? &*verifier : nullptr;
+      if (link::looks_like_connection(o->input)) return dump_live(*o, v);
+      if (!fs::exists(o->input))
+        throw std::runtime_error("'" + o->input + "' is neither a file nor a connection (udp://, udpout://, tcp://, serial:)");
+      return dump_file(*o, v);
+    };
+  });
+}
+
+}  // namespace orthonav::app

@@ -1,0 +1,263 @@
+// orthonav's error-state Kalman filter (E1-E5): strapdown prediction at IMU rate, aid sources
+// (autopilot attitude, altitude, VO displacement, delayed satellite fixes, operator hint, start-up
+// fix) with identical bookkeeping, chi-square gating, bounded adaptive noise, Joseph-form updates,
+// re-anchoring, exact delayed fusion over a history buffer, and the calibrated GPS output.
+// Single-threaded core (time always passed in); outputs for other threads via predictor().
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "estimation/aid_source.hpp"
+#include "estimation/eskf_history.hpp"
+#include "estimation/eskf_output.hpp"
+#include "estimation/eskf_propagation.hpp"
+#include "estimation/eskf_state.hpp"
+#include "estimation/estimator.hpp"
+#include "estimation/output_predictor.hpp"
+#include "geo/attitude.hpp"
+#include "geo/geo.hpp"
+
+namespace orthonav::estimation::eskf {
+
+inline constexpr double kDegToRad = 0.017453292519943295;
+
+struct AttitudeAidConfig {
+  AidSourceConfig aid{true, 0.9999, 2.0, 1};
+  double sigma_roll_pitch_rad = 0.5 * kDegToRad;  // sim AHRS: 0.3 deg white
+  double sigma_yaw_rad = 2.0 * kDegToRad;         // sim AHRS: 1 deg white on a 2 deg offset
+  // The AHRS heading offset does not average out: the yaw measurement is deweighted so the
+  // filter's yaw variance never drops below this (0 disables) — it never claims more heading
+  // knowledge than the compass/AHRS can give, and the heading error stays correlated.
+  double yaw_floor_sigma_rad = 2.0 * kDegToRad;
+};
+
+struct AltitudeAidConfig {
+  AidSourceConfig aid{true, 0.9999, 5.0, 1};
+  double sigma_m = 1.0;        // sim baro: 0.5 m white + slow drift
+  double floor_sigma_m = 1.0;  // baro drift does not average out: deweighted likewise (0 disables)
+};
+
+struct PositionAidConfig {
+  AidSourceConfig aid{true, 0.999, 30.0, 1};
+  double min_sigma_m = 0.5;    // per axis; smaller stated covariances are raised to this
+};
+
+struct HintAidConfig {
+  AidSourceConfig aid{true, 0.99999, 600.0, 1, false};
+  double default_sigma_m = 200.0;  // E5 MANUAL: 200 m (DRMS, as horiz_accuracy)
+  // A hint the gate rejects replaces the position (operator override) when no satellite fix has
+  // been fused for this long; otherwise the confident, satellite-anchored filter keeps its own.
+  double override_after_s = 30.0;
+};
+
+struct IntegrityConfig {
+  double reset_event_m = 30.0;         // accepted horizontal corrections larger than this: reset event
+  // Bounded re-anchoring when a confident filter keeps rejecting mutually consistent fixes.
+  int reanchor_consistent_fixes = 3;   // this many consecutive gated-out fixes...
+  double reanchor_window_s = 30.0;     // ...within this window...
+  double reanchor_consistency_probability = 0.99;  // ...whose innovations agree (chi-square)...
+  double reanchor_max_fix_sigma_m = 25.0;          // ...each with sigma per axis below this...
+  double reanchor_min_interval_s = 60.0;           // ...at most once per interval...
+  int reanchor_max_count = 20;                     // ...and this many times per flight
+  double reanchor_velocity_sigma_mps = 2.0;        // velocity variance raised to at least this
+  double min_variance = 1e-12;                     // diagonal floor (PD repair)
+};
+
+struct EskfConfig {
+  ImuNoise imu;
+  GapNoise gap;
+  double max_imu_step_s = 0.05;      // longer IMU gaps are bridged at constant velocity (GapNoise)
+  double imu_wait_s = 0.5;           // a measurement this far ahead of the IMU drives the clock itself
+  double history_s = 1.5;            // how late a measurement may arrive and still be fused exactly
+  double max_imu_rate_hz = 400.0;    // sizes the history buffers
+  int checkpoint_every = 8;          // epochs between core checkpoints
+  int max_log_records = 384;
+  int max_pending_records = 64;
+  double init_sigma_alt_m = 10.0;
+  double init_sigma_roll_pitch_rad = 10.0 * kDegToRad;  // before the first ATTITUDE
+  AttitudeAidConfig attitude;
+  AltitudeAidConfig altitude;
+  PositionAidConfig vo{{true, 0.999, 2.0, 2}, 0.02};
+  PositionAidConfig sat;
+  HintAidConfig hint;
+  IntegrityConfig integrity;
+  OutputConfig output;
+};
+
+enum class EventType : uint8_t {
+  kAligned,              // first attitude: IMU mechanisation starts
+  kFixRejected,          // satellite fix gated out (value: test ratio)
+  kPositionReset,        // accepted correction > reset_event_m (value: metres; delta_ne)
+  kReanchor,             // consistent rejected fixes forced a position reset (value: metres)
+  kHintOverride,         // operator hint replaced the position
+  kDriftApproaching,     // sigma_h crossed drift_warn_fraction * budget: force matching
+  kDriftExceeded,        // sigma_h crossed the budget
+  kDriftRecovered,       // back under drift_clear_fraction * budget
+  kSourceTimeout,        // an aid source timed out
+  kEstimateInvalid,      // output turned invalid (value: InvalidReason)
+  kEstimateValid,
+  kMeasurementTooLate,   // older than the history buffer
+  kCovarianceRepaired,   // non-finite or non-positive variance fixed
+};
+const char* to_string(EventType e);
+
+struct FilterEvent {
+  double t_s = 0.0;
+  EventType type = EventType::kAligned;
+  AidKind source = AidKind::kCount;
+  double value = 0.0;
+  Eigen::Vector2d delta_ne_m = Eigen::Vector2d::Zero();
+};
+
+// Live counters (not rewound by replays).
+struct FilterCounters {
+  uint64_t imu_samples = 0;
+  uint64_t imu_dropped = 0;          // non-finite or not after the previous sample
+  uint64_t imu_gaps = 0;             // steps bridged with the gap model
+  uint64_t inputs_dropped = 0;       // non-finite / out-of-range measurements
+  uint64_t too_late = 0;
+  uint64_t queue_overflow = 0;
+  uint64_t replays = 0;
+  uint64_t replay_steps = 0;
+  uint64_t max_replay_steps = 0;
+  uint64_t events_dropped = 0;
+};
+
+struct DriftStatus {
+  double sigma_h_m = 0.0;
+  double budget_m = 0.0;
+  double fraction = 0.0;
+  bool force_matching = false;  // with hysteresis
+  bool exceeded = false;
+};
+
+class Eskf {
+ public:
+  explicit Eskf(EskfConfig config = {});
+
+  // Anchors the local frame at the fix and resets everything; attitude follows the first
+  // fuse_attitude (until then the position runs at constant velocity). Safe to call again
+  // (reboot recovery S3: pass a fix with a large sigma).
+  void initialize(const InitialFix& fix);
+  bool initialized() const { return frame_.has_value(); }
+  bool aligned() const { return core_.aligned; }
+
+  // IMU sample at t_s (held over the interval that follows it). False when dropped.
+  bool on_imu(double t_s, const Eigen::Vector3d& gyro_radps, const Eigen::Vector3d& accel_mps2);
+
+  // Measurements, each time-stamped when it was taken; up to history_s late is fused exactly.
+  FusionOutcome fuse_attitude(double t_s, const geo::EulerRad& rpy);
+  FusionOutcome fuse_altitude(double t_s, double alt_m);
+  FusionOutcome fuse_satellite(double t_s, const geo::LatLon& position, const Eigen::Matrix2d& cov_ne_m2);
+  FusionOutcome fuse_position_ne(double t_s, const Eigen::Vector2d& p_ne_m, const Eigen::Matrix2d& cov_ne_m2);
+  // VO: ground-plane displacement p_ne(t1) - p_ne(t0). t0 should be a time given to mark_frame
+  // (or on_vo creates the clone itself when t0 is still in the history).
+  FusionOutcome fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m, const Eigen::Matrix2d& cov_ne_m2);
+  FusionOutcome fuse_hint(double t_s, const geo::LatLon& position, double sigma_h_m);
+  // Clones the position at a camera-frame time (start of a later VO interval).
+  FusionOutcome mark_frame(double t_s);
+  void set_matching_throttled(bool throttled);
+
+  // --- outputs (filter thread) ---
+  double time_s() const { return core_.t_s; }
+  const NominalState& state() const { return core_.x; }
+  ErrCov covariance() const { return core_.p.topLeftCorner<err::kSize, err::kSize>(); }
+  const AugCov& augmented_covariance() const { return core_.p; }
+  const Clones& clones() const { return core_.clones; }
+  const AidSourceStatus& aid(AidKind k) const { return core_.aid[static_cast<int>(k)]; }
+  const FilterCounters& counters() const { return counters_; }
+  int position_resets() const { return core_.n_position_resets; }
+  int reanchors() const { return core_.n_reanchors; }
+  int covariance_repairs() const { return core_.n_cov_repairs; }
+  DriftStatus drift() const { return drift_; }
+  GpsOutputSnapshot output() const { return predictor_.predict(core_.t_s); }
+  std::optional<geo::LocalFrame> frame() const { return frame_; }
+  const EskfConfig& config() const { return config_; }
+  // Moves the events since the last call into `out` (appends); returns how many.
+  size_t poll_events(std::vector<FilterEvent>& out);
+  // Thread-safe: the GPS_INPUT loop's view.
+  const OutputPredictor& predictor() const { return predictor_; }
+  size_t history_memory_bytes() const;
+
+ private:
+  // Everything a replay must rewind: checkpointed whole.
+  struct RejectedFix {
+    double t_s = 0.0;
+    Eigen::Vector2d y = Eigen::Vector2d::Zero();
+    Eigen::Matrix2d c = Eigen::Matrix2d::Zero();  // R + P_ne at the time
+  };
+  struct Core {
+    double t_s = 0.0;
+    int64_t epoch = -1;
+    ImuRecord imu;  // the sample at this epoch, held until the next
+    bool aligned = false;
+    bool numerical_ok = true;
+    NominalState x;
+    AugCov p = AugCov::Zero();
+    Clones clones{};
+    AidSources aid = make_aid_sources();
+    std::array<RejectedFix, 8> rejected{};
+    int n_rejected = 0;
+    double time_last_reanchor_s = kNever;
+    int n_reanchors = 0;
+    int n_position_resets = 0;
+    int n_cov_repairs = 0;
+  };
+
+  const AidSourceConfig& aid_config(AidKind k) const;
+  const AidThresholds& thresholds(AidKind k) const { return thresholds_[static_cast<int>(k)]; }
+
+  FusionOutcome submit(MeasurementRecord r);
+  void advance(const ImuRecord& rec);
+  void step(Core& c, const ImuRecord& next) const;
+  void apply(Core& c, MeasurementRecord& r);
+  void replay_from(int64_t epoch);
+  void flush_pending(double t_limit_s, bool inclusive);
+  void prune();
+
+  FusionOutcome apply_attitude(Core& c, const MeasurementRecord& r, bool first);
+  FusionOutcome apply_altitude(Core& c, const MeasurementRecord& r);
+  FusionOutcome apply_position(Core& c, const MeasurementRecord& r, AidKind kind, bool first);
+  FusionOutcome apply_vo(Core& c, const MeasurementRecord& r);
+  void apply_clone(Core& c, const MeasurementRecord& r) const;
+  template <int M>
+  FusionOutcome kalman_update(Core& c, AidKind kind, const Eigen::Matrix<double, M, 1>& y,
+                              const Eigen::Matrix<double, M, kAugSize>& h, const Eigen::Matrix<double, M, M>& r,
+                              const Eigen::Matrix<double, M, 1>& z_record, double t_s, bool gate,
+                              Eigen::Vector2d* correction_ne = nullptr);
+  void repair_covariance(Core& c) const;
+  void reset_position(Core& c, const Eigen::Vector2d& z_ne, const Eigen::Matrix2d& r_ne, double tau_s) const;
+  bool reanchor_check(Core& c, const Eigen::Vector2d& y, const Eigen::Matrix2d& r_ne, double t_s) const;
+  Eigen::Vector2d to_ne(const Core& c, double lat_deg, double lon_deg) const;
+
+  void after_live_change();
+  void publish();
+  void emit(double t_s, EventType type, AidKind source = AidKind::kCount, double value = 0.0,
+            const Eigen::Vector2d& delta = Eigen::Vector2d::Zero());
+
+  EskfConfig config_;
+  std::array<AidThresholds, kAidCount> thresholds_{};
+  double reanchor_threshold_ = 0.0;  // chi-square quantile for the re-anchoring consistency test
+  size_t imu_capacity_ = 0, checkpoint_slots_ = 0;
+  std::optional<geo::LocalFrame> frame_;
+  double alt_origin_m_ = 0.0;
+  Core core_;
+  ImuRing imu_;
+  CheckpointRing<Core> checkpoints_;
+  MeasurementLog log_;
+  MeasurementLog pending_;
+  uint64_t next_seq_ = 0;
+  bool in_replay_ = false;
+  bool throttled_ = false;
+  double t_last_input_s_ = kNever;
+  FilterCounters counters_;
+  DriftStatus drift_;
+  bool last_valid_ = false;
+  std::vector<FilterEvent> events_;  // bounded ring (capacity fixed at construction)
+  size_t events_head_ = 0, events_count_ = 0;
+  OutputPredictor predictor_;
+};
+
+}  // namespace orthonav::estimation::eskf

@@ -1,0 +1,70 @@
+// The ESKF behind the Estimator interface (replay, demo, service), plus the inputs the interface
+// does not carry: VO displacements and delayed satellite fixes from the vision side, operator
+// hints (MAV_CMD_USER_1), thermal throttling, and the thread-safe GPS_INPUT snapshot.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "estimation/eskf.hpp"
+#include "estimation/estimator.hpp"
+
+namespace orthonav::estimation {
+
+// Ground-plane displacement p_ne(t1) - p_ne(t0) in local NED metres, with its 2x2 covariance.
+// t0 and t1 are camera-frame times as passed to on_frame (t0 may be any time still in the
+// filter's history: the clone is then made retroactively).
+struct VoDisplacement {
+  double t0_s = 0.0;
+  double t1_s = 0.0;
+  Eigen::Vector2d d_ne_m = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity();
+};
+
+// A satellite-match position measured at frame time t_s (may arrive up to history_s late).
+// cov_ne_m2: 2x2 covariance of the (north, east) error in metres^2.
+struct SatFix {
+  double t_s = 0.0;
+  geo::LatLon position;
+  Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity() * 25.0;
+};
+
+struct OperatorHint {
+  double t_s = 0.0;
+  geo::LatLon position;
+  double sigma_h_m = 200.0;  // DRMS, as horiz_accuracy
+};
+
+class EskfEstimator final : public Estimator {
+ public:
+  explicit EskfEstimator(eskf::EskfConfig config = {});
+
+  std::string name() const override { return "eskf"; }
+  void initialize(const InitialFix& fix) override;
+  void on_imu(const ImuInput& imu) override;
+  void on_attitude(const AttitudeInput& att) override;
+  void on_altitude(const AltitudeInput& alt) override;
+  // Clones the position at the frame time, the start of the next VO interval.
+  void on_frame(const FrameInput& frame) override;
+  // Thread-safe (reads the output predictor). horiz_sigma_m carries horiz_accuracy_m.
+  NavEstimate estimate_at(double t_s) const override;
+
+  eskf::FusionOutcome on_vo(const VoDisplacement& vo);
+  eskf::FusionOutcome on_sat_fix(const SatFix& fix);
+  eskf::FusionOutcome on_hint(const OperatorHint& hint);
+  void set_matching_throttled(bool throttled) { filter_.set_matching_throttled(throttled); }
+
+  // Thread-safe: what the GPS_INPUT loop sends at t_s.
+  eskf::GpsOutputSnapshot gps_output(double t_s) const { return filter_.predictor().predict(t_s); }
+  const eskf::OutputPredictor& predictor() const { return filter_.predictor(); }
+  // Filter thread only.
+  const eskf::Eskf& filter() const { return filter_; }
+  eskf::DriftStatus drift() const { return filter_.drift(); }
+  size_t poll_events(std::vector<eskf::FilterEvent>& out) { return filter_.poll_events(out); }
+
+ private:
+  eskf::Eskf filter_;
+};
+
+}  // namespace orthonav::estimation

@@ -1,0 +1,91 @@
+#include "estimation/eskf_measurements.hpp"
+
+#include <cmath>
+
+namespace orthonav::estimation::eskf {
+
+Eigen::Matrix3d euler_to_global_rotation(const geo::EulerRad& e) {
+  // R = Rz(yaw) Ry(pitch) Rx(roll): dR = [w]x R with w = Rz Ry e_x droll + Rz e_y dpitch + e_z dyaw.
+  const Eigen::Matrix3d rz = Eigen::AngleAxisd(e.yaw, Vector3d::UnitZ()).toRotationMatrix();
+  const Eigen::Matrix3d ry = Eigen::AngleAxisd(e.pitch, Vector3d::UnitY()).toRotationMatrix();
+  Eigen::Matrix3d m;
+  m.col(0) = rz * ry * Vector3d::UnitX();
+  m.col(1) = rz * Vector3d::UnitY();
+  m.col(2) = Vector3d::UnitZ();
+  return m;
+}
+
+Vector3d attitude_h(const NominalState& x) {
+  const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+  return {e.roll, e.pitch, e.yaw};
+}
+
+Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, const Vector3d& sigma_rpy_rad,
+                             double max_pitch_rad) {
+  Linearized<3> out;
+  const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+  if (std::abs(e.pitch) > max_pitch_rad || std::abs(z.pitch) > max_pitch_rad) return out;
+  out.y << geo::wrap_pi(z.roll - e.roll), geo::wrap_pi(z.pitch - e.pitch), geo::wrap_pi(z.yaw - e.yaw);
+  // d(euler) = E^-1 dtheta; det(E) = cos(pitch), bounded away from zero by the check above.
+  out.h.block<3, 3>(0, err::kTheta.offset) = euler_to_global_rotation(e).inverse();
+  out.r = sigma_rpy_rad.cwiseAbs2().asDiagonal();
+  out.ok = true;
+  return out;
+}
+
+double altitude_h(const NominalState& x, double alt_origin_m) {
+  const double d2 = x.p_ned_m.x() * x.p_ned_m.x() + x.p_ned_m.y() * x.p_ned_m.y();
+  return alt_origin_m - x.p_ned_m.z() + d2 / (2.0 * kEarthRadiusM);
+}
+
+Linearized<1> altitude_model(const NominalState& x, double z_alt_m, double alt_origin_m, double sigma_m) {
+  Linearized<1> out;
+  out.y(0) = z_alt_m - altitude_h(x, alt_origin_m);
+  out.h(0, err::kP.offset + 0) = x.p_ned_m.x() / kEarthRadiusM;
+  out.h(0, err::kP.offset + 1) = x.p_ned_m.y() / kEarthRadiusM;
+  out.h(0, err::kP.offset + 2) = -1.0;
+  out.r(0, 0) = sigma_m * sigma_m;
+  out.ok = true;
+  return out;
+}
+
+Vector2d position_ne_h(const NominalState& x, double tau_s) {
+  return x.p_ned_m.head<2>() + tau_s * x.v_ned_mps.head<2>();
+}
+
+Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
+                                double tau_s) {
+  Linearized<2> out;
+  out.y = z_ne_m - position_ne_h(x, tau_s);
+  out.h.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
+  out.h.block<2, 2>(0, err::kV.offset) = tau_s * Eigen::Matrix2d::Identity();
+  out.r = r_ne_m2;
+  out.ok = true;
+  return out;
+}
+
+Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s) {
+  return position_ne_h(x, tau1_s) - clones[slot].p_ne_m;
+}
+
+Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones, int slot, const Vector2d& z_ne_m,
+                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s) {
+  Linearized<2> out;
+  if (slot < 0 || slot >= kMaxClones || !clones[slot].active) return out;
+  out.y = z_ne_m - vo_displacement_h(x, clones, slot, tau1_s);
+  out.h.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
+  out.h.block<2, 2>(0, err::kV.offset) = tau1_s * Eigen::Matrix2d::Identity();
+  out.h.block<2, 2>(0, clone_slice(slot).offset) = -Eigen::Matrix2d::Identity();
+  out.r = r_ne_m2;
+  out.ok = true;
+  return out;
+}
+
+Eigen::Matrix<double, kCloneDim, kAugSize> clone_jacobian(double tau_s) {
+  Eigen::Matrix<double, kCloneDim, kAugSize> j = Eigen::Matrix<double, kCloneDim, kAugSize>::Zero();
+  j.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
+  j.block<2, 2>(0, err::kV.offset) = tau_s * Eigen::Matrix2d::Identity();
+  return j;
+}
+
+}  // namespace orthonav::estimation::eskf

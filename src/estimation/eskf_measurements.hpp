@@ -1,0 +1,57 @@
+// ESKF measurement models, pure maths: for each aid, the predicted observation h(x), the
+// innovation y = z - h(x) and the Jacobian H = dh/d(dx) over the augmented error state (15 +
+// clones, global attitude error), plus the nominal noise R. No bookkeeping, no gating here.
+//
+// Time alignment: a measurement at t_m is fused at the IMU epoch t_e <= t_m just before it;
+// models that observe position take tau = t_m - t_e and predict p(t_m) ~= p + tau v.
+#pragma once
+
+#include "estimation/eskf_state.hpp"
+#include "geo/attitude.hpp"
+
+namespace orthonav::estimation::eskf {
+
+template <int M>
+struct Linearized {
+  bool ok = false;  // false: the model cannot be evaluated here (e.g. gimbal lock); drop the measurement
+  Eigen::Matrix<double, M, 1> y = Eigen::Matrix<double, M, 1>::Zero();  // innovation z - h(x)
+  Eigen::Matrix<double, M, kAugSize> h = Eigen::Matrix<double, M, kAugSize>::Zero();
+  Eigen::Matrix<double, M, M> r = Eigen::Matrix<double, M, M>::Zero();  // nominal noise covariance
+};
+
+// Mean Earth radius used for the tangent-plane curvature of altitude, m.
+inline constexpr double kEarthRadiusM = 6371000.0;
+
+// --- Autopilot attitude (ATTITUDE, 3-2-1 Euler) ---
+// z = (roll, pitch, yaw); h = euler(q). H_theta = E^-1 with E = [Rz Ry e_x, Rz e_y, e_z] mapping
+// Euler-angle perturbations to a global rotation. Innovations are wrapped to (-pi, pi].
+// Not evaluated within max_pitch_rad of +-90 deg (3-2-1 gimbal lock; never in fixed-wing flight).
+Vector3d attitude_h(const NominalState& x);
+Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, const Vector3d& sigma_rpy_rad,
+                             double max_pitch_rad = 1.4);
+
+// --- Barometric / autopilot altitude (same reference as the start-up fix) ---
+// h = alt0 - p_d + (p_n^2 + p_e^2) / (2 R_e): the tangent plane rises above the ellipsoid away
+// from the origin (2 m at 5 km), so a constant altitude is not a constant NED down.
+double altitude_h(const NominalState& x, double alt_origin_m);
+Linearized<1> altitude_model(const NominalState& x, double z_alt_m, double alt_origin_m, double sigma_m);
+
+// --- Absolute horizontal position (satellite match, operator hint, start-up fix) ---
+// z = p_ne(t_m) in the local frame; h = p_ne + tau v_ne.
+Vector2d position_ne_h(const NominalState& x, double tau_s);
+Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
+                                double tau_s);
+
+// --- Visual odometry: ground-plane displacement over [t0, t1] ---
+// z = p_ne(t1) - p_ne(t0); h = (p_ne + tau1 v_ne) - clone_k, clone_k the clone of p_ne(t0).
+Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s);
+Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones, int slot, const Vector2d& z_ne_m,
+                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s);
+
+// --- Clone creation: c = p_ne + tau v_ne, as a linear function of the error state ---
+Eigen::Matrix<double, kCloneDim, kAugSize> clone_jacobian(double tau_s);
+
+// Euler-rate-to-global-rotation matrix E (dtheta = E d(roll, pitch, yaw)).
+Eigen::Matrix3d euler_to_global_rotation(const geo::EulerRad& e);
+
+}  // namespace orthonav::estimation::eskf

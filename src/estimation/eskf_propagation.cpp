@@ -1,0 +1,137 @@
+#include "estimation/eskf_propagation.hpp"
+
+#include "estimation/strapdown.hpp"
+
+namespace orthonav::estimation::eskf {
+
+namespace {
+
+// The non-identity blocks of F (see error_transition).
+struct TransitionBlocks {
+  double dt;
+  Eigen::Matrix3d a_theta;  // d(a_ned)/d(dtheta) = -[R f]x
+  Eigen::Matrix3d a_ba;     // d(a_ned)/d(db_a)   = -R
+  Eigen::Matrix3d th_bg;    // d(dtheta')/d(db_g) = -dt R J_l(w dt)
+};
+
+TransitionBlocks transition_blocks(const NominalState& x, const Vector3d& gyro, const Vector3d& accel, double dt) {
+  TransitionBlocks b;
+  b.dt = dt;
+  const Eigen::Matrix3d r = x.q_body_to_ned.toRotationMatrix();
+  const Vector3d f_ned = r * (accel - x.b_accel_mps2);
+  b.a_theta = -skew(f_ned);
+  b.a_ba = -r;
+  b.th_bg = -dt * r * so3_left_jacobian((gyro - x.b_gyro_radps) * dt);
+  return b;
+}
+
+}  // namespace
+
+NominalState propagate_nominal(const NominalState& x, const Vector3d& gyro_meas_radps,
+                               const Vector3d& accel_meas_mps2, double dt_s) {
+  NavState s{x.p_ned_m, x.v_ned_mps, x.q_body_to_ned};
+  s = strapdown_step(s, gyro_meas_radps - x.b_gyro_radps, accel_meas_mps2 - x.b_accel_mps2, dt_s);
+  NominalState y = x;
+  y.p_ned_m = s.p_ned_m;
+  y.v_ned_mps = s.v_ned_mps;
+  y.q_body_to_ned = s.q_body_to_ned;
+  return y;  // biases are constant over a step (their random walk lives in Q)
+}
+
+ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, const Vector3d& accel_meas_mps2,
+                        double dt_s) {
+  const TransitionBlocks b = transition_blocks(x, gyro_meas_radps, accel_meas_mps2, dt_s);
+  const double h = 0.5 * dt_s * dt_s;
+  ErrCov f = ErrCov::Identity();
+  f.block<3, 3>(err::kP.offset, err::kV.offset) = dt_s * Eigen::Matrix3d::Identity();
+  f.block<3, 3>(err::kP.offset, err::kTheta.offset) = h * b.a_theta;
+  f.block<3, 3>(err::kP.offset, err::kBa.offset) = h * b.a_ba;
+  f.block<3, 3>(err::kV.offset, err::kTheta.offset) = dt_s * b.a_theta;
+  f.block<3, 3>(err::kV.offset, err::kBa.offset) = dt_s * b.a_ba;
+  f.block<3, 3>(err::kTheta.offset, err::kBg.offset) = b.th_bg;
+  return f;
+}
+
+ErrCov process_noise(const ImuNoise& n, double dt_s) {
+  const double qa = n.accel_noise_density_mps2_per_rthz * n.accel_noise_density_mps2_per_rthz;
+  const double qg = n.gyro_noise_density_radps_per_rthz * n.gyro_noise_density_radps_per_rthz;
+  const double qba = n.accel_bias_random_walk_mps2_per_rts * n.accel_bias_random_walk_mps2_per_rts;
+  const double qbg = n.gyro_bias_random_walk_radps_per_rts * n.gyro_bias_random_walk_radps_per_rts;
+  const Eigen::Matrix3d i3 = Eigen::Matrix3d::Identity();
+  ErrCov q = ErrCov::Zero();
+  // Isotropic noise: R n R^T = n, so no rotation is needed.
+  q.block<3, 3>(err::kP.offset, err::kP.offset) = 0.25 * qa * dt_s * dt_s * dt_s * i3;
+  q.block<3, 3>(err::kP.offset, err::kV.offset) = 0.5 * qa * dt_s * dt_s * i3;
+  q.block<3, 3>(err::kV.offset, err::kP.offset) = 0.5 * qa * dt_s * dt_s * i3;
+  q.block<3, 3>(err::kV.offset, err::kV.offset) = qa * dt_s * i3;
+  q.block<3, 3>(err::kTheta.offset, err::kTheta.offset) = qg * dt_s * i3;
+  q.block<3, 3>(err::kBa.offset, err::kBa.offset) = qba * dt_s * i3;
+  q.block<3, 3>(err::kBg.offset, err::kBg.offset) = qbg * dt_s * i3;
+  return q;
+}
+
+void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
+                          const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise) {
+  constexpr int n = kAugSize;
+  constexpr int P = err::kP.offset, V = err::kV.offset, T = err::kTheta.offset, A = err::kBa.offset,
+                G = err::kBg.offset;
+  const TransitionBlocks b = transition_blocks(x, gyro_meas_radps, accel_meas_mps2, dt_s);
+  const double h = 0.5 * dt_s * dt_s;
+  const Eigen::Matrix3d p_th = h * b.a_theta, p_ba = h * b.a_ba, v_th = dt_s * b.a_theta, v_ba = dt_s * b.a_ba;
+
+  // Rows: M = F * P[0:15, :] (all augmented columns, so the clone cross-covariance follows too).
+  Eigen::Matrix<double, err::kSize, n> m;
+  m.middleRows<3>(P) = p.middleRows<3>(P) + dt_s * p.middleRows<3>(V) + p_th * p.middleRows<3>(T) +
+                       p_ba * p.middleRows<3>(A);
+  m.middleRows<3>(V) = p.middleRows<3>(V) + v_th * p.middleRows<3>(T) + v_ba * p.middleRows<3>(A);
+  m.middleRows<3>(T) = p.middleRows<3>(T) + b.th_bg * p.middleRows<3>(G);
+  m.middleRows<3>(A) = p.middleRows<3>(A);
+  m.middleRows<3>(G) = p.middleRows<3>(G);
+
+  // Columns of the filter block: P_xx = M_xx * F^T.
+  const auto mx = m.leftCols<err::kSize>();
+  ErrCov pxx;
+  pxx.middleCols<3>(P) = mx.middleCols<3>(P) + dt_s * mx.middleCols<3>(V) + mx.middleCols<3>(T) * p_th.transpose() +
+                         mx.middleCols<3>(A) * p_ba.transpose();
+  pxx.middleCols<3>(V) = mx.middleCols<3>(V) + mx.middleCols<3>(T) * v_th.transpose() +
+                         mx.middleCols<3>(A) * v_ba.transpose();
+  pxx.middleCols<3>(T) = mx.middleCols<3>(T) + mx.middleCols<3>(G) * b.th_bg.transpose();
+  pxx.middleCols<3>(A) = mx.middleCols<3>(A);
+  pxx.middleCols<3>(G) = mx.middleCols<3>(G);
+  pxx += process_noise(noise, dt_s);
+
+  p.topLeftCorner<err::kSize, err::kSize>() = 0.5 * (pxx + pxx.transpose());
+  constexpr int nc = n - err::kSize;
+  p.topRightCorner<err::kSize, nc>() = m.rightCols<nc>();
+  p.bottomLeftCorner<nc, err::kSize>() = m.rightCols<nc>().transpose();
+}
+
+NominalState propagate_gap_nominal(const NominalState& x, double dt_s) {
+  NominalState y = x;
+  y.p_ned_m += x.v_ned_mps * dt_s;
+  return y;
+}
+
+void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise) {
+  // F: dp' = dp + dt dv (everything else held); Q: unknown acceleration and rotation rate held over dt.
+  AugCov f = AugCov::Identity();
+  f.block<3, 3>(err::kP.offset, err::kV.offset) = dt_s * Eigen::Matrix3d::Identity();
+  p = f * p * f.transpose();  // rare (gaps only): the dense product is fine here
+  const double qa = noise.accel_sigma_mps2 * noise.accel_sigma_mps2;
+  const double qr = noise.rate_sigma_radps * noise.rate_sigma_radps;
+  for (int i = 0; i < 3; ++i) {
+    p(err::kP.offset + i, err::kP.offset + i) += 0.25 * qa * dt_s * dt_s * dt_s * dt_s;
+    p(err::kP.offset + i, err::kV.offset + i) += 0.5 * qa * dt_s * dt_s * dt_s;
+    p(err::kV.offset + i, err::kP.offset + i) += 0.5 * qa * dt_s * dt_s * dt_s;
+    p(err::kV.offset + i, err::kV.offset + i) += qa * dt_s * dt_s;
+    p(err::kTheta.offset + i, err::kTheta.offset + i) += qr * dt_s * dt_s;
+  }
+  symmetrize(p);
+}
+
+void symmetrize(AugCov& p) {
+  const AugCov s = 0.5 * (p + p.transpose());
+  p = s;
+}
+
+}  // namespace orthonav::estimation::eskf

@@ -1,0 +1,62 @@
+// ESKF prediction at IMU rate: the nominal state through the exact strapdown mechanisation of
+// strapdown.hpp on bias-corrected samples, and the error-state covariance through the discrete
+// transition F and process noise Q of that same discretisation (global attitude error).
+// Equations: Sola 2017, §5.3 (error-state kinematics) and §7.2 (global angular error), re-derived
+// for the sample-held discretisation p += v dt + a dt^2/2, v += a dt, q = q (x) Exp(w dt).
+#pragma once
+
+#include "estimation/eskf_state.hpp"
+
+namespace orthonav::estimation::eskf {
+
+// Noise model of one IMU (one-sided white-noise densities; a held sample at rate f has
+// sigma = density * sqrt(f)). Biases are random walks. Defaults: a consumer MEMS of the
+// ICM-42688-P / BMI088 class after the autopilot's calibration (the simulator's MEMS model, with
+// margin for the scale-factor errors the filter does not estimate).
+struct ImuNoise {
+  double accel_noise_density_mps2_per_rthz = 1.5e-3;   // velocity random walk (sim: 0.98e-3)
+  double gyro_noise_density_radps_per_rthz = 1.0e-4;   // angle random walk (sim: 0.87e-4)
+  double accel_bias_random_walk_mps2_per_rts = 1.0e-4; // sim: 0.1 mg Gauss-Markov, tau 300 s ~ 0.8e-4
+  double gyro_bias_random_walk_radps_per_rts = 3.0e-6; // sim: 5 deg/h Gauss-Markov, tau 300 s ~ 2e-6
+  double accel_bias_initial_sigma_mps2 = 0.10;         // turn-on bias left after calibration (10 mg)
+  double gyro_bias_initial_sigma_radps = 1.0e-3;       // 0.06 deg/s
+};
+
+// Uncertainty added while bridging an IMU gap at constant velocity (sample missing or late).
+struct GapNoise {
+  double accel_sigma_mps2 = 2.0;   // manoeuvring a fixed wing without measurements
+  double rate_sigma_radps = 0.1;
+};
+
+// Nominal step over dt with the sample held: strapdown_step(x, gyro - b_g, accel - b_a, dt).
+NominalState propagate_nominal(const NominalState& x, const Vector3d& gyro_meas_radps,
+                               const Vector3d& accel_meas_mps2, double dt_s);
+
+// Discrete error-state transition F (15x15) of that step, dx_{k+1} = F dx_k + w, evaluated at
+// the nominal state x_k (before the step). With f = accel - b_a, w = gyro - b_g, R = R(q_k):
+//   dp' = dp + dv dt - 1/2 dt^2 [R f]x dtheta - 1/2 dt^2 R db_a
+//   dv' = dv        -      dt [R f]x dtheta -      dt R db_a
+//   dtheta' = dtheta - dt R J_l(w dt) db_g          (global error: no rotation of dtheta itself)
+//   db_a' = db_a,  db_g' = db_g
+ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, const Vector3d& accel_meas_mps2,
+                        double dt_s);
+
+// Discrete process noise Q of one step: the accelerometer's sample noise n_a^2/dt held over dt
+// enters v by dt and p by dt^2/2 (Qvv = n_a^2 dt, Qpv = n_a^2 dt^2/2, Qpp = n_a^2 dt^3/4), the
+// gyro's enters dtheta by dt (Qθθ = n_g^2 dt), bias random walks add n_b^2 dt (Sola §5.4.3).
+ErrCov process_noise(const ImuNoise& noise, double dt_s);
+
+// P <- F P F^T + Q on the 15x15 filter block and P_xc <- F P_xc on the clone cross-covariance
+// (clones do not move); block-sparse, no allocation. Equals the dense products exactly
+// (tested), at about a quarter of the cost.
+void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
+                          const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise);
+
+// Bridging a gap of dt without IMU: constant velocity, attitude held, GapNoise added.
+NominalState propagate_gap_nominal(const NominalState& x, double dt_s);
+void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise);
+
+// Keeps P symmetric (mirrors the average of the two triangles).
+void symmetrize(AugCov& p);
+
+}  // namespace orthonav::estimation::eskf

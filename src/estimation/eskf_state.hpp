@@ -1,0 +1,111 @@
+// The error-state Kalman filter's state layout: the 16-element nominal state, the 15-element error
+// state and the VO position clones that extend it. The ONE source of truth for every index used by
+// propagation, measurement models, the history buffer and the tests.
+//
+// Attitude error convention: GLOBAL (NED-frame) angle error, q_true = Exp(dtheta) (x) q_nominal
+// (Sola, "Quaternion kinematics for the error-state Kalman filter", 2017, §7). dtheta_z is then
+// the heading error about NED down, and every Jacobian in eskf_propagation / eskf_measurements
+// uses this convention.
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace orthonav::estimation::eskf {
+
+// A contiguous block of a state vector.
+struct Slice {
+  int offset;
+  int size;
+  constexpr int end() const { return offset + size; }
+};
+
+// ---- Nominal state (16) --------------------------------------------------------------------
+// index  element           frame / unit
+//  0..2  p_ned_m           position in the local NED frame anchored at the start-up fix, m
+//  3..5  v_ned_mps         velocity in NED, m/s
+//  6..9  q_body_to_ned     Hamilton unit quaternion (w, x, y, z), body FRD -> NED
+// 10..12 b_accel_mps2      accelerometer bias, body FRD, m/s^2 (measured = true + bias + noise)
+// 13..15 b_gyro_radps      gyro bias, body FRD, rad/s
+namespace nominal {
+inline constexpr Slice kP{0, 3};
+inline constexpr Slice kV{3, 3};
+inline constexpr Slice kQ{6, 4};
+inline constexpr Slice kBa{10, 3};
+inline constexpr Slice kBg{13, 3};
+inline constexpr int kSize = 16;
+static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kQ.offset && kQ.end() == kBa.offset &&
+                  kBa.end() == kBg.offset && kBg.end() == kSize,
+              "nominal slices must tile the 16-element state");
+}  // namespace nominal
+
+// ---- Error state (15) ----------------------------------------------------------------------
+// index  element           frame / unit
+//  0..2  dp_ned_m          position error, NED, m
+//  3..5  dv_ned_mps        velocity error, NED, m/s
+//  6..8  dtheta_ned_rad    attitude error, GLOBAL (NED) small rotation vector, rad
+//  9..11 db_accel_mps2     accelerometer-bias error, body FRD, m/s^2
+// 12..14 db_gyro_radps     gyro-bias error, body FRD, rad/s
+namespace err {
+inline constexpr Slice kP{0, 3};
+inline constexpr Slice kV{3, 3};
+inline constexpr Slice kTheta{6, 3};
+inline constexpr Slice kBa{9, 3};
+inline constexpr Slice kBg{12, 3};
+inline constexpr int kSize = 15;
+static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kTheta.offset &&
+                  kTheta.end() == kBa.offset && kBa.end() == kBg.offset && kBg.end() == kSize,
+              "error slices must tile the 15-element error state");
+static_assert(kSize == nominal::kSize - 1, "the quaternion's 4 parameters carry 3 degrees of freedom");
+}  // namespace err
+
+// ---- VO clones (stochastic cloning) -----------------------------------------------------------
+// A clone is a copy of the horizontal position p_ne(t0) at a camera-frame time t0, kept in the
+// covariance with its correlations so a VO displacement p_ne(t1) - p_ne(t0) can be fused exactly.
+// Clone k occupies augmented indices 15 + 2k .. 15 + 2k + 1 (north, east; NED metres).
+inline constexpr int kMaxClones = 4;
+inline constexpr int kCloneDim = 2;
+inline constexpr int kAugSize = err::kSize + kMaxClones * kCloneDim;  // 23
+constexpr Slice clone_slice(int k) { return {err::kSize + kCloneDim * k, kCloneDim}; }
+static_assert(clone_slice(kMaxClones - 1).end() == kAugSize, "clone slots must end the augmented state");
+
+using Vector2d = Eigen::Vector2d;
+using Vector3d = Eigen::Vector3d;
+using NominalVector = Eigen::Matrix<double, nominal::kSize, 1>;
+using ErrVector = Eigen::Matrix<double, err::kSize, 1>;
+using ErrCov = Eigen::Matrix<double, err::kSize, err::kSize>;
+using AugVector = Eigen::Matrix<double, kAugSize, 1>;
+using AugCov = Eigen::Matrix<double, kAugSize, kAugSize>;
+
+struct NominalState {
+  Vector3d p_ned_m = Vector3d::Zero();
+  Vector3d v_ned_mps = Vector3d::Zero();
+  Eigen::Quaterniond q_body_to_ned = Eigen::Quaterniond::Identity();
+  Vector3d b_accel_mps2 = Vector3d::Zero();
+  Vector3d b_gyro_radps = Vector3d::Zero();
+};
+
+struct CloneSlot {
+  bool active = false;
+  double t_s = 0.0;                  // the camera-frame time the clone stands for
+  Vector2d p_ne_m = Vector2d::Zero();  // estimate of p_ne(t_s), refined by later updates
+};
+using Clones = std::array<CloneSlot, kMaxClones>;
+
+NominalVector to_vector(const NominalState& x);
+NominalState from_vector(const NominalVector& v);  // normalises the quaternion
+
+// x (+) dx: p += dp, v += dv, q = Exp(dtheta) (x) q, biases += dbias.
+NominalState inject(const NominalState& x, const ErrVector& dx);
+// a (-) b: the error that takes b to a (inverse of inject, exact for the rotation part).
+ErrVector difference(const NominalState& a, const NominalState& b);
+
+// Skew-symmetric matrix: skew(a) * b = a x b.
+Eigen::Matrix3d skew(const Vector3d& a);
+// Left Jacobian of SO(3): Exp(phi + d) ~= Exp(J_l(phi) d) Exp(phi).
+Eigen::Matrix3d so3_left_jacobian(const Vector3d& phi);
+
+}  // namespace orthonav::estimation::eskf

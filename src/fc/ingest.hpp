@@ -1,0 +1,88 @@
+// Turns the autopilot's sensor messages into samples on our clock and in SI units: IMU
+// (HIGHRES_IMU preferred, else SCALED_IMU, else RAW_IMU in ArduPilot's mG / mrad/s), ATTITUDE,
+// altitude above mean sea level (GLOBAL_POSITION_INT, VFR_HUD as fallback) and the start-up fix
+// (GLOBAL_POSITION_INT / GPS_RAW_INT). Non-finite or out-of-range samples are dropped and counted.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+
+#include "fc/boot_clock.hpp"
+#include "fc/clock.hpp"
+#include "fc/counters.hpp"
+#include "mavlink/frame.hpp"
+
+namespace orthonav::fc {
+
+struct ImuSample {
+  double t_s = 0.0;
+  std::array<double, 3> gyro_radps{};  // body FRD
+  std::array<double, 3> accel_mps2{};  // specific force, body FRD
+  uint32_t msgid = 0;
+};
+
+struct AttitudeSample {
+  double t_s = 0.0;
+  double roll_rad = 0.0, pitch_rad = 0.0, yaw_rad = 0.0;
+};
+
+struct AltitudeSample {
+  double t_s = 0.0;
+  double alt_msl_m = 0.0;
+  uint32_t msgid = 0;
+};
+
+// The autopilot's own position, for initialising the estimator at start-up.
+struct AutopilotFix {
+  double t_s = 0.0;
+  double lat_deg = 0.0, lon_deg = 0.0, alt_msl_m = 0.0;
+  bool has_velocity = false;
+  std::array<double, 3> v_ned_mps{};
+  double sigma_h_m = -1.0;  // < 0: not reported
+  uint8_t gps_fix_type = 0; // GPS_RAW_INT only
+  uint32_t msgid = 0;
+};
+
+struct IngestCallbacks {
+  std::function<void(const ImuSample&)> on_imu;
+  std::function<void(const AttitudeSample&)> on_attitude;
+  std::function<void(const AltitudeSample&)> on_altitude;
+  std::function<void(const AutopilotFix&)> on_fix;
+};
+
+struct IngestStats {
+  uint64_t imu = 0, imu_dropped = 0, imu_redundant = 0;
+  uint64_t attitude = 0, attitude_dropped = 0;
+  uint64_t altitude = 0, altitude_dropped = 0;
+  uint64_t fixes = 0, fixes_rejected = 0;
+  uint64_t clamped_time = 0;  // sample stamped in the future or before its predecessor
+  uint64_t clock_resets = 0;  // autopilot reboots seen
+  uint32_t imu_msgid = 0;     // IMU message in use
+  double boot_offset_s = 0.0;
+};
+
+class SensorIngest {
+ public:
+  explicit SensorIngest(IngestCallbacks cb) : cb_(std::move(cb)) {}
+  // Frames from the autopilot only. `arrival` is when the bytes were read.
+  void on_frame(const mavlink::Frame& f, const TimeSample& arrival);
+  IngestStats stats() const;
+
+ private:
+  // Our time for an autopilot boot time; clamps to arrival and to the stream's last sample.
+  double local_time(double boot_s, double arrival_t_s, double& last_t_s);
+  void imu(const ImuSample& s, int rank, double arrival_t_s);
+
+  IngestCallbacks cb_;
+  BootClockOffset clock_;
+  double last_imu_t_s_ = -1e300, last_att_t_s_ = -1e300, last_alt_t_s_ = -1e300;
+  int imu_rank_ = 99;
+  double imu_rank_seen_t_s_ = -1e300;
+  double last_gpi_alt_t_s_ = -1e300;
+  Counter imu_, imu_dropped_, imu_redundant_, att_, att_dropped_, alt_, alt_dropped_, fixes_, fixes_rejected_,
+      clamped_, resets_, imu_msgid_;
+  std::atomic<double> boot_offset_s_{0.0};
+};
+
+}  // namespace orthonav::fc

@@ -1,0 +1,66 @@
+#include "link/tcp_transport.hpp"
+
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <poll.h>
+#include <sys/socket.h>
+
+#include <cerrno>
+
+#include "link/udp_transport.hpp"  // resolve()
+
+namespace orthonav::link {
+
+TcpTransport::TcpTransport(TcpConfig cfg) : cfg_(std::move(cfg)) {}
+
+std::string TcpTransport::describe() const { return "tcp " + cfg_.host + ":" + std::to_string(cfg_.port); }
+
+std::string TcpTransport::open() {
+  close();
+  sockaddr_storage addr{};
+  socklen_t len = 0;
+  if (auto err = resolve(cfg_.host, cfg_.port, SOCK_STREAM, addr, len); !err.empty()) return err;
+  detail::UniqueFd fd(::socket(addr.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0));
+  if (!fd.valid()) return "socket: " + detail::errno_text(errno);
+  const int one = 1;
+  ::setsockopt(fd.get(), IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  ::setsockopt(fd.get(), SOL_SOCKET, SO_KEEPALIVE, &one, sizeof one);
+  const std::string where = cfg_.host + ":" + std::to_string(cfg_.port);
+  if (::connect(fd.get(), reinterpret_cast<sockaddr*>(&addr), len) != 0) {
+    if (errno != EINPROGRESS) return "cannot connect to " + where + ": " + detail::errno_text(errno);
+    pollfd p{fd.get(), POLLOUT, 0};
+    const int r = ::poll(&p, 1, cfg_.connect_timeout_ms);
+    if (r == 0) return "cannot connect to " + where + ": no answer within " + std::to_string(cfg_.connect_timeout_ms) + " ms";
+    int soerr = 0;
+    socklen_t sl = sizeof soerr;
+    ::getsockopt(fd.get(), SOL_SOCKET, SO_ERROR, &soerr, &sl);
+    if (r < 0 || soerr != 0)
+      return "cannot connect to " + where + ": " + detail::errno_text(r < 0 ? errno : soerr) +
+             (soerr == ECONNREFUSED ? " (is the autopilot / SITL running and serving this port?)" : "");
+  }
+  fd_ = std::move(fd);
+  writer_.clear();
+  return {};
+}
+
+void TcpTransport::close() {
+  fd_.reset();
+  writer_.clear();
+}
+
+IoResult TcpTransport::read(std::span<uint8_t> buf, int timeout_ms) {
+  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
+  return detail::poll_read(fd_.get(), buf, timeout_ms);
+}
+
+IoResult TcpTransport::write(std::span<const uint8_t> frame) {
+  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
+  return writer_.write(fd_.get(), frame);
+}
+
+IoResult TcpTransport::flush() {
+  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
+  return writer_.flush(fd_.get());
+}
+
+}  // namespace orthonav::link

@@ -1,0 +1,36 @@
+// TCP client transport (ArduPilot SITL's tcp:5760, a telemetry bridge). Connects with a timeout,
+// TCP_NODELAY so small frames are not held back; a closed or reset connection reads as kClosed.
+#pragma once
+
+#include <string>
+
+#include "link/fd_util.hpp"
+#include "link/transport.hpp"
+
+namespace orthonav::link {
+
+struct TcpConfig {
+  std::string host;
+  int port = 0;
+  int connect_timeout_ms = 2000;
+};
+
+class TcpTransport final : public Transport {
+ public:
+  explicit TcpTransport(TcpConfig cfg);
+  ~TcpTransport() override { close(); }
+  std::string describe() const override;
+  std::string open() override;
+  void close() override;
+  bool is_open() const override { return fd_.valid(); }
+  IoResult read(std::span<uint8_t> buf, int timeout_ms) override;
+  IoResult write(std::span<const uint8_t> frame) override;
+  IoResult flush() override;
+
+ private:
+  TcpConfig cfg_;
+  detail::UniqueFd fd_;
+  detail::StreamWriter writer_{true};
+};
+
+}  // namespace orthonav::link

@@ -1,0 +1,141 @@
+#include "pipeline/nav_pipeline.hpp"
+
+#include <cmath>
+
+#include "geo/attitude.hpp"
+
+namespace orthonav::pipeline {
+
+namespace {
+using estimation::eskf::FusionOutcome;
+
+bool accepted(FusionOutcome o) {
+  return o == FusionOutcome::kFused || o == FusionOutcome::kQueued || o == FusionOutcome::kReset;
+}
+}  // namespace
+
+NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapSource> map)
+    : config_(std::move(config)),
+      map_(std::move(map)),
+      filter_(config_.eskf),
+      vo_(config_.camera, config_.vo),
+      matcher_(config_.matcher),
+      keyframes_(config_.keyframes),
+      reloc_(config_.reloc, map_.get()) {}
+
+std::string NavPipeline::name() const {
+  return map_ ? "eskf + visual odometry + satellite matching (" + matcher_.name() + ")" : "eskf + visual odometry";
+}
+
+void NavPipeline::initialize(const estimation::InitialFix& fix) { filter_.initialize(fix); }
+
+void NavPipeline::on_imu(const estimation::ImuInput& imu) { filter_.on_imu(imu); }
+
+void NavPipeline::on_attitude(const estimation::AttitudeInput& att) {
+  filter_.on_attitude(att);
+  if (std::isfinite(att.roll_rad) && std::isfinite(att.pitch_rad) && std::isfinite(att.yaw_rad)) attitude_ = att;
+}
+
+void NavPipeline::on_altitude(const estimation::AltitudeInput& alt) {
+  filter_.on_altitude(alt);
+  if (std::isfinite(alt.alt_m)) altitude_ = alt;
+}
+
+estimation::NavEstimate NavPipeline::estimate_at(double t_s) const { return filter_.estimate_at(t_s); }
+
+void NavPipeline::on_hint(double t_s, const geo::LatLon& hint) {
+  const auto dr = filter_.estimate_at(t_s);
+  filter_.on_hint({t_s, hint, 200.0});
+  reloc_.on_operator_hint(t_s, hint, {dr.position.lat_deg, dr.position.lon_deg});
+}
+
+void NavPipeline::on_frame(const estimation::FrameInput& frame) {
+  ++stats_.frames;
+  // Fixes "in flight" on the worker land first: they belong to earlier frames.
+  deliver_due_fixes(frame.t_s);
+  filter_.on_frame(frame);
+
+  bool vo_lost = true;
+  if (attitude_ && altitude_) {
+    vision::VoFrame vf;
+    vf.t_s = frame.t_s;
+    vf.image = frame.image;
+    vf.attitude = {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad};
+    vf.height_agl_m = altitude_->alt_m - config_.ground_elevation_m;
+    const vision::VoResult vo = vo_.process(vf);
+    stats_.vo_ms_total += vo.ms;
+    stats_.vo_ms_max = std::max(stats_.vo_ms_max, vo.ms);
+    vo_lost = vo.tracking_lost;
+    if (vo.tracking_lost) ++stats_.vo_lost;
+    if (vo.valid) {
+      ++stats_.vo_valid;
+      const auto outcome = filter_.on_vo({vo.t0_s, vo.t1_s, vo.displacement_ne_m, vo.cov_ne_m2});
+      accepted(outcome) ? ++stats_.vo_fused : ++stats_.vo_rejected;
+    }
+    reloc_.on_vo(frame.t_s, vo.tracking_lost);
+  }
+  if (map_) maybe_match(frame, vo_lost);
+}
+
+void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost) {
+  if (!attitude_ || !altitude_) return;
+  const auto drift = filter_.drift();
+  vision::KeyframeInputs in;
+  in.frame_index = frame_index_++;
+  in.horiz_sigma_m = drift.sigma_h_m;
+  in.vo_lost = vo_lost;
+  in.relocalizing = reloc_.searching();
+  if (!keyframes_.decide(in).match) return;
+  ++stats_.keyframes;
+
+  const auto prediction = filter_.estimate_at(frame.t_s);
+  const Eigen::Matrix2d cov_ne = filter_.filter().covariance().topLeftCorner<2, 2>();
+  const auto plan = reloc_.plan_keyframe(frame.t_s, {prediction.position.lat_deg, prediction.position.lon_deg}, cov_ne);
+  for (const auto& region : plan.regions) {
+    vision::MatchRequest req;
+    req.t_frame_s = frame.t_s;
+    req.image = frame.image;
+    req.camera = config_.camera;
+    req.attitude = {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad};
+    req.height_agl_m = altitude_->alt_m - config_.ground_elevation_m;
+    req.attitude_sigma_rad = config_.attitude_sigma_rad;
+    req.predicted = region.center;
+    req.predicted_cov_ne_m2 = cov_ne;
+    req.search_radius_override_m = region.radius_m;
+    ++stats_.matches_tried;
+    vision::SatelliteFix fix = matcher_.match(req, *map_);
+    stats_.match_ms_total += fix.diag.ms_total;
+    stats_.match_ms_max = std::max(stats_.match_ms_max, fix.diag.ms_total);
+    pending_.push_back({frame.t_s + config_.match_latency_s, plan.id, std::move(fix)});
+  }
+  if (plan.regions.empty()) reloc_.on_result(plan.id, false, frame.t_s);
+}
+
+void NavPipeline::deliver_due_fixes(double t_s) {
+  while (!pending_.empty() && pending_.front().deliver_at_s <= t_s) {
+    PendingFix p = std::move(pending_.front());
+    pending_.pop_front();
+    bool fused = false;
+    if (p.fix.ok) {
+      ++stats_.matches_ok;
+      const auto outcome = filter_.on_sat_fix({p.fix.t_frame_s, p.fix.position, p.fix.cov_ne_m2});
+      fused = accepted(outcome);
+      fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
+      if (!fused) events_.push_back("fix at t=" + std::to_string(p.fix.t_frame_s) + " rejected: " + to_string(outcome));
+      fixes_.push_back({p.fix.t_frame_s, p.fix.position, std::sqrt(p.fix.cov_ne_m2.trace()), fused});
+    }
+    reloc_.on_result(p.keyframe_id, fused, t_s);
+  }
+  for (const auto& e : reloc_.take_events()) {
+    if (e.kind == vision::RelocEvent::Kind::kRelocalizationRequest) ++stats_.relocalization_requests;
+    events_.push_back(std::string(vision::to_string(e.kind)) + ": " + e.text);
+  }
+}
+
+std::vector<std::string> NavPipeline::take_events() {
+  std::vector<std::string> out;
+  out.swap(events_);
+  return out;
+}
+
+}  // namespace orthonav::pipeline

@@ -1,0 +1,101 @@
+// The navigation pipeline behind the Estimator interface: every frame goes through visual odometry
+// into the error-state filter; keyframes chosen by the keyframe policy are matched against the map
+// (with the re-localization search after losses) and fused as delayed fixes at their frame time.
+// Replay runs matching in line but delivers each result `match_latency_s` after its frame, as the
+// asynchronous worker would in flight, so a replay is deterministic and honest about latency.
+#pragma once
+
+#include <deque>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "dataset/dataset.hpp"
+#include "estimation/eskf_estimator.hpp"
+#include "maps/map_source.hpp"
+#include "vision/cpu_matcher.hpp"
+#include "vision/keyframe_policy.hpp"
+#include "vision/relocalization.hpp"
+#include "vision/visual_odometry.hpp"
+
+namespace orthonav::pipeline {
+
+struct PipelineConfig {
+  dataset::CameraModel camera;
+  double ground_elevation_m = 0.0;   // flat terrain under the flight (same reference as altitudes)
+  double match_latency_s = 0.5;      // frame capture -> fix reaches the filter
+  double attitude_sigma_rad = 0.005; // autopilot roll/pitch accuracy, enters the fix covariance
+  estimation::eskf::EskfConfig eskf;
+  vision::VoOptions vo;
+  vision::CpuMatcherOptions matcher;
+  vision::KeyframePolicyOptions keyframes;
+  vision::RelocOptions reloc;
+};
+
+struct PipelineStats {
+  long frames = 0;
+  long vo_valid = 0, vo_lost = 0;
+  long vo_fused = 0, vo_rejected = 0;
+  long keyframes = 0, matches_tried = 0, matches_ok = 0;
+  long fixes_fused = 0, fixes_rejected = 0;
+  long relocalization_requests = 0;
+  double vo_ms_total = 0.0, vo_ms_max = 0.0;
+  double match_ms_total = 0.0, match_ms_max = 0.0;
+};
+
+// A fix the matcher produced, kept for scoring its own error afterwards.
+struct FixRecord {
+  double t_frame_s = 0.0;
+  geo::LatLon position;
+  double sigma_m = 0.0;  // sqrt(trace of its covariance)
+  bool fused = false;
+};
+
+class NavPipeline final : public estimation::Estimator {
+ public:
+  // map may be null: the pipeline then runs IMU + VO only.
+  NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapSource> map);
+
+  std::string name() const override;
+  void initialize(const estimation::InitialFix& fix) override;
+  void on_imu(const estimation::ImuInput& imu) override;
+  void on_attitude(const estimation::AttitudeInput& att) override;
+  void on_altitude(const estimation::AltitudeInput& alt) override;
+  void on_frame(const estimation::FrameInput& frame) override;
+  estimation::NavEstimate estimate_at(double t_s) const override;
+
+  // Operator re-localization hint (MAV_CMD_USER_1).
+  void on_hint(double t_s, const geo::LatLon& hint);
+
+  const PipelineStats& stats() const { return stats_; }
+  const std::vector<FixRecord>& fixes() const { return fixes_; }
+  // Human-readable events (re-localization requests, re-anchoring, rejected fixes) since last call.
+  std::vector<std::string> take_events();
+
+ private:
+  struct PendingFix {
+    double deliver_at_s;
+    std::uint64_t keyframe_id;
+    vision::SatelliteFix fix;
+  };
+  void deliver_due_fixes(double t_s);
+  void maybe_match(const estimation::FrameInput& frame, bool vo_lost);
+
+  PipelineConfig config_;
+  std::shared_ptr<const maps::MapSource> map_;
+  estimation::EskfEstimator filter_;
+  vision::VisualOdometry vo_;
+  vision::CpuSatelliteMatcher matcher_;
+  vision::KeyframePolicy keyframes_;
+  vision::Relocalizer reloc_;
+  std::optional<estimation::AttitudeInput> attitude_;
+  std::optional<estimation::AltitudeInput> altitude_;
+  std::deque<PendingFix> pending_;
+  std::vector<FixRecord> fixes_;
+  std::vector<std::string> events_;
+  PipelineStats stats_;
+  std::int64_t frame_index_ = 0;
+};
+
+}  // namespace orthonav::pipeline

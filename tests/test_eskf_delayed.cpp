@@ -1,0 +1,244 @@
+// Delayed fusion through the history buffer: a satellite fix (or VO displacement) that arrives
+// late gives the same state as the same measurement fused on time with the same IMU data;
+// out-of-order arrivals, measurements ahead of the IMU, and ones too old for the buffer.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <new>
+
+#include "eskf_test_support.hpp"
+
+using namespace eskf_test;
+
+// Counts heap allocations while g_count is set (this binary only).
+namespace {
+std::atomic<long> g_allocs{0};
+std::atomic<bool> g_count{false};
+void* counted_alloc(std::size_t n, std::size_t align) {
+  if (g_count.load(std::memory_order_relaxed)) g_allocs.fetch_add(1, std::memory_order_relaxed);
+  void* p = align > alignof(std::max_align_t) ? std::aligned_alloc(align, (n + align - 1) / align * align)
+                                              : std::malloc(n ? n : 1);
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+}  // namespace
+void* operator new(std::size_t n) { return counted_alloc(n, 0); }
+void* operator new[](std::size_t n) { return counted_alloc(n, 0); }
+void* operator new(std::size_t n, std::align_val_t a) { return counted_alloc(n, static_cast<std::size_t>(a)); }
+void* operator new[](std::size_t n, std::align_val_t a) { return counted_alloc(n, static_cast<std::size_t>(a)); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+namespace {
+
+double relative_difference(const NominalState& a, const NominalState& b) {
+  const NominalVector va = to_vector(a), vb = to_vector(b);
+  return (va - vb).cwiseAbs().maxCoeff() / std::max(1.0, va.cwiseAbs().maxCoeff());
+}
+
+double relative_difference(const ErrCov& a, const ErrCov& b) {
+  return (a - b).cwiseAbs().maxCoeff() / a.cwiseAbs().maxCoeff();
+}
+
+}  // namespace
+
+TEST(EskfDelayed, FixFused400MsLateEqualsTheSameFixOnTime) {
+  // GIVEN one flight, one IMU stream, one set of measurements (attitude, baro, VO, fixes every 1 s)
+  const Flight f = generate(mixed(30.0));
+  const EskfConfig cfg = matched_config();
+  std::mt19937_64 imu_rng(42);
+  const auto imu = noisy_imu(f, cfg.imu, imu_rng);
+  RunOptions base;
+  base.init_sigma_h_m = 30.0;
+  base.sat_every_s = 1.0;
+  base.vo_sigma_m = 0.5;
+  base.eval_every_s = 1.0;
+  base.eval_offset_s = 0.5;  // evaluate when no fix is in flight
+  // WHEN the fixes are fused on time in one filter and 400 ms late in another
+  Eskf on_time(cfg), late(cfg);
+  RunOptions o_late = base;
+  o_late.sat_delay_s = 0.4;
+  std::mt19937_64 rng_a(7), rng_b(7);  // the same measurement noise draws
+  const RunResult a = run(f, imu, on_time, base, rng_a);
+  const RunResult b = run(f, imu, late, o_late, rng_b);
+  // THEN every evaluated state and covariance agree to 1e-9 relative (in fact bit for bit)
+  ASSERT_EQ(a.epochs.size(), b.epochs.size());
+  double worst_x = 0.0, worst_p = 0.0;
+  for (size_t k = 0; k < a.epochs.size(); ++k) {
+    worst_p = std::max(worst_p, relative_difference(a.epochs[k].p, b.epochs[k].p));
+    worst_x = std::max(worst_x, a.epochs[k].error.cwiseAbs().maxCoeff() > 0
+                                    ? (a.epochs[k].error - b.epochs[k].error).cwiseAbs().maxCoeff() /
+                                          std::max(1.0, a.epochs[k].error.cwiseAbs().maxCoeff())
+                                    : 0.0);
+  }
+  const double final_x = relative_difference(on_time.state(), late.state());
+  std::printf("delayed (400 ms) vs on-time: max relative state difference %.3g (final %.3g), covariance %.3g; "
+              "replays %llu, max replay steps %llu\n",
+              worst_x, final_x, worst_p, static_cast<unsigned long long>(late.counters().replays),
+              static_cast<unsigned long long>(late.counters().max_replay_steps));
+  EXPECT_LE(worst_x, 1e-9);
+  EXPECT_LE(final_x, 1e-9);
+  EXPECT_LE(worst_p, 1e-9);
+  EXPECT_EQ(on_time.aid(AidKind::kSatellite).n_fused, late.aid(AidKind::kSatellite).n_fused);
+  EXPECT_GT(late.counters().replays, 20u);
+  // ...and the fixes did matter: the error is small compared with the start-up error
+  EXPECT_LT(a.horiz_error_m.back(), 10.0);
+}
+
+TEST(EskfDelayed, LateVoDisplacementsAreExactToo) {
+  const Flight f = generate(mixed(20.0));
+  const EskfConfig cfg = matched_config();
+  std::mt19937_64 imu_rng(43);
+  const auto imu = noisy_imu(f, cfg.imu, imu_rng);
+  RunOptions base;
+  base.vo_sigma_m = 0.5;
+  base.sat_every_s = 2.0;
+  base.sat_delay_s = 0.9;
+  RunOptions late_vo = base;
+  late_vo.vo_delay_s = 0.55;  // arrives after the next frame: the clone must survive
+  Eskf a(cfg), b(cfg);
+  std::mt19937_64 ra(3), rb(3);
+  run(f, imu, a, base, ra);
+  run(f, imu, b, late_vo, rb);
+  EXPECT_LE(relative_difference(a.state(), b.state()), 1e-9);
+  EXPECT_LE(relative_difference(a.covariance(), b.covariance()), 1e-9);
+  EXPECT_EQ(a.aid(AidKind::kVisualOdometry).n_fused, b.aid(AidKind::kVisualOdometry).n_fused);
+  EXPECT_GT(b.aid(AidKind::kVisualOdometry).n_fused, 50u);
+}
+
+namespace {
+
+// A filter flown straight for `seconds` (IMU at 200 Hz), attitude at start.
+void fly(Eskf& filter, const Flight& f, const std::vector<Sample>& imu, double seconds) {
+  InitialFix fix;
+  fix.t_s = f.truth.front().t_s;
+  fix.position = {46.8, 10.2, 500.0};
+  fix.v_ned_mps = f.truth.front().v_ned_mps;
+  filter.initialize(fix);
+  const geo::EulerRad e = geo::euler_from_quat(f.truth.front().q);
+  filter.fuse_attitude(fix.t_s, e);
+  for (const Sample& s : imu) {
+    if (s.t_s > fix.t_s + seconds) break;
+    filter.on_imu(s.t_s, s.gyro_radps, s.accel_mps2);
+  }
+}
+
+}  // namespace
+
+TEST(EskfDelayed, OutOfOrderArrivalsGiveTheSameResult) {
+  // GIVEN two fixes at 3.0 s and 3.5 s, WHEN one filter gets them in order and another reversed
+  const Flight f = generate(straight(6.0));
+  const auto& imu = f.imu;
+  Eskf a(matched_config()), b(matched_config());
+  fly(a, f, imu, 4.0);
+  fly(b, f, imu, 4.0);
+  const Eigen::Matrix2d r = 16.0 * Eigen::Matrix2d::Identity();
+  const Eigen::Vector2d z1 = f.at(3.0).p_ned_m.head<2>() + Eigen::Vector2d(3, -2);
+  const Eigen::Vector2d z2 = f.at(3.5).p_ned_m.head<2>() + Eigen::Vector2d(-1, 4);
+  a.fuse_position_ne(3.0, z1, r);
+  a.fuse_position_ne(3.5, z2, r);
+  b.fuse_position_ne(3.5, z2, r);
+  b.fuse_position_ne(3.0, z1, r);
+  // THEN the states agree exactly
+  EXPECT_LE(relative_difference(a.state(), b.state()), 1e-12);
+  EXPECT_LE(relative_difference(a.covariance(), b.covariance()), 1e-12);
+}
+
+TEST(EskfDelayed, MeasurementAheadOfTheImuIsQueuedThenFused) {
+  const Flight f = generate(straight(4.0));
+  Eskf filter(matched_config());
+  fly(filter, f, f.imu, 1.0);
+  const double t = filter.time_s() + 0.0123;
+  EXPECT_EQ(filter.fuse_position_ne(t, f.at(t).p_ned_m.head<2>(), 4.0 * Eigen::Matrix2d::Identity()),
+            FusionOutcome::kQueued);
+  EXPECT_EQ(filter.aid(AidKind::kSatellite).n_received, 0u);
+  for (const Sample& s : f.imu) {
+    if (s.t_s > filter.time_s() && s.t_s < t + 0.02) filter.on_imu(s.t_s, s.gyro_radps, s.accel_mps2);
+  }
+  EXPECT_EQ(filter.aid(AidKind::kSatellite).n_fused, 1u);
+}
+
+TEST(EskfDelayed, MeasurementOlderThanTheHistoryIsRejectedAndCounted) {
+  const Flight f = generate(straight(5.0));
+  Eskf filter(matched_config());
+  fly(filter, f, f.imu, 4.0);
+  const double t = filter.time_s() - filter.config().history_s - 0.1;
+  EXPECT_EQ(filter.fuse_position_ne(t, f.at(t).p_ned_m.head<2>(), 4.0 * Eigen::Matrix2d::Identity()),
+            FusionOutcome::kRejectedTooLate);
+  EXPECT_EQ(filter.counters().too_late, 1u);
+  std::vector<FilterEvent> events;
+  filter.poll_events(events);
+  EXPECT_TRUE(std::any_of(events.begin(), events.end(),
+                          [](const FilterEvent& e) { return e.type == EventType::kMeasurementTooLate; }));
+  // A fix 1.0 s late is still fused.
+  const double ok = filter.time_s() - 1.0;
+  EXPECT_EQ(filter.fuse_position_ne(ok, f.at(ok).p_ned_m.head<2>(), 4.0 * Eigen::Matrix2d::Identity()),
+            FusionOutcome::kFused);
+}
+
+TEST(EskfDelayed, HistoryBufferIsBoundedAndAllocatedOnce) {
+  Eskf filter;
+  const size_t bytes = filter.history_memory_bytes();
+  std::printf("history buffer: %.1f KiB (1.5 s at up to 400 Hz, checkpoint every 8 epochs)\n",
+              static_cast<double>(bytes) / 1024.0);
+  EXPECT_LT(bytes, 2u << 20);
+  const Flight f = generate(straight(20.0));
+  fly(filter, f, f.imu, 20.0);
+  EXPECT_EQ(filter.history_memory_bytes(), bytes);
+}
+
+TEST(EskfDelayed, NoHeapAllocationPerStepOrUpdate) {
+  {
+    // The counter sees allocations at all.
+    g_count.store(true);
+    std::vector<double>* v = new std::vector<double>(10);
+    g_count.store(false);
+    delete v;
+    ASSERT_EQ(g_allocs.exchange(0), 2);
+  }
+  // GIVEN a filter warmed up with every kind of input
+  const Flight f = generate(mixed(20.0));
+  Eskf filter(matched_config());
+  InitialFix fix;
+  fix.position = {46.8, 10.2, 500.0};
+  fix.v_ned_mps = f.truth.front().v_ned_mps;
+  filter.initialize(fix);
+  filter.fuse_attitude(0.0, geo::euler_from_quat(f.truth.front().q));
+  filter.mark_frame(0.0);
+  double last_frame = 0.0;
+  long during = 0;
+  for (size_t k = 0; k < f.imu.size(); ++k) {
+    // WHEN, after 5 s, IMU steps, attitude, baro, VO, clones and 400 ms late fixes keep coming
+    if (k == 1000) g_count.store(true);
+    const double t = f.imu[k].t_s;
+    filter.on_imu(t, f.imu[k].gyro_radps, f.imu[k].accel_mps2);
+    if (k % 67 == 0 && k > 0) {
+      const Truth tr = f.at(t);
+      filter.fuse_attitude(t, geo::euler_from_quat(tr.q));
+      filter.fuse_altitude(t, 500.0 - tr.p_ned_m.z());
+      filter.fuse_vo(last_frame, t, (tr.p_ned_m - f.at(last_frame).p_ned_m).head<2>(), 0.25 * Eigen::Matrix2d::Identity());
+      filter.mark_frame(t);
+      last_frame = t;
+    }
+    if (k % 200 == 0 && k > 100) {
+      const double tm = t - 0.4;
+      filter.fuse_position_ne(tm, f.at(tm).p_ned_m.head<2>(), 16.0 * Eigen::Matrix2d::Identity());
+    }
+    if (k == 1000 + 2000) {
+      during = g_allocs.load();
+      g_count.store(false);
+    }
+  }
+  g_count.store(false);
+  // THEN nothing was allocated on the heap
+  EXPECT_EQ(during, 0);
+  EXPECT_GT(filter.aid(AidKind::kSatellite).n_fused, 5u);
+}

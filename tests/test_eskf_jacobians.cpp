@@ -1,0 +1,260 @@
+// ESKF maths against numerical differentiation: the propagation's F and Q, the block-sparse
+// covariance propagation against the dense products, and every measurement model's H.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "eskf_test_support.hpp"
+#include "estimation/chi_square.hpp"
+#include "estimation/eskf_measurements.hpp"
+#include "estimation/eskf_propagation.hpp"
+
+using namespace eskf_test;
+
+namespace {
+
+// A representative state: banked, pitched, turning, with biases.
+NominalState sample_state(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  NominalState x;
+  x.p_ned_m = Eigen::Vector3d(1200.0 * u(rng), -800.0 * u(rng), -400.0 + 10.0 * u(rng));
+  x.v_ned_mps = Eigen::Vector3d(20.0 * u(rng), 20.0 * u(rng), 2.0 * u(rng));
+  x.q_body_to_ned = geo::quat_from_euler({0.5 * u(rng), 0.2 * u(rng), 3.0 * u(rng)});
+  x.b_accel_mps2 = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1;
+  x.b_gyro_radps = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.002;
+  return x;
+}
+
+Eigen::Vector3d sample_gyro(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  return Eigen::Vector3d(0.3 * u(rng), 0.2 * u(rng), 0.4 * u(rng));
+}
+
+Eigen::Vector3d sample_accel(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  return Eigen::Vector3d(1.5 * u(rng), 2.0 * u(rng), -9.81 + 3.0 * u(rng));
+}
+
+AugCov random_spd(std::mt19937_64& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::Matrix<double, kAugSize, kAugSize> a;
+  for (int i = 0; i < kAugSize; ++i)
+    for (int j = 0; j < kAugSize; ++j) a(i, j) = n(rng);
+  return a * a.transpose() + AugCov::Identity();
+}
+
+ErrVector unit(int j, double eps) {
+  ErrVector d = ErrVector::Zero();
+  d(j) = eps;
+  return d;
+}
+
+}  // namespace
+
+TEST(EskfJacobian, PropagationTransitionMatchesNumericalDerivative) {
+  // GIVEN random manoeuvring states and IMU samples at 200 Hz and 50 Hz
+  std::mt19937_64 rng(7);
+  for (int trial = 0; trial < 20; ++trial) {
+    const NominalState x = sample_state(rng);
+    const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
+    const double dt = trial % 2 ? 0.005 : 0.02;
+    // WHEN F is compared column by column with central differences of the nominal mechanisation
+    const ErrCov f = error_transition(x, g, a, dt);
+    const NominalState x1 = propagate_nominal(x, g, a, dt);
+    for (int j = 0; j < err::kSize; ++j) {
+      const double eps = j >= err::kTheta.offset ? 1e-6 : 1e-4;
+      const ErrVector dp = difference(propagate_nominal(inject(x, unit(j, eps)), g, a, dt), x1);
+      const ErrVector dm = difference(propagate_nominal(inject(x, unit(j, -eps)), g, a, dt), x1);
+      const ErrVector col = (dp - dm) / (2.0 * eps);
+      // THEN they agree to numerical precision (relative to the column's size)
+      EXPECT_LT((col - f.col(j)).norm(), 1e-6 * std::max(1.0, f.col(j).norm())) << "trial " << trial << " col " << j;
+    }
+  }
+}
+
+TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
+  // Q must equal G Sigma G^T with G the derivative of one step w.r.t. the IMU sample and
+  // Sigma = density^2 / dt (a held white sample), plus the bias random walks.
+  std::mt19937_64 rng(11);
+  const ImuNoise n;
+  const NominalState x = sample_state(rng);
+  const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
+  const double dt = 0.005;
+  const NominalState x1 = propagate_nominal(x, g, a, dt);
+  Eigen::Matrix<double, err::kSize, 6> jac;
+  for (int j = 0; j < 6; ++j) {
+    const double eps = 1e-6;
+    Eigen::Vector3d dg = Eigen::Vector3d::Zero(), da = Eigen::Vector3d::Zero();
+    (j < 3 ? da : dg)(j % 3) = eps;
+    const ErrVector dp = difference(propagate_nominal(x, g + dg, a + da, dt), x1);
+    const ErrVector dm = difference(propagate_nominal(x, g - dg, a - da, dt), x1);
+    jac.col(j) = (dp - dm) / (2.0 * eps);
+  }
+  Eigen::Matrix<double, 6, 1> var;
+  var.head<3>().setConstant(n.accel_noise_density_mps2_per_rthz * n.accel_noise_density_mps2_per_rthz / dt);
+  var.tail<3>().setConstant(n.gyro_noise_density_radps_per_rthz * n.gyro_noise_density_radps_per_rthz / dt);
+  ErrCov expected = jac * var.asDiagonal() * jac.transpose();
+  expected.block<3, 3>(9, 9) += std::pow(n.accel_bias_random_walk_mps2_per_rts, 2) * dt * Eigen::Matrix3d::Identity();
+  expected.block<3, 3>(12, 12) += std::pow(n.gyro_bias_random_walk_radps_per_rts, 2) * dt * Eigen::Matrix3d::Identity();
+  const ErrCov q = process_noise(n, dt);
+  // Relative agreement; the O(|w dt|^2) left-Jacobian term in the gyro block is below 1e-4.
+  EXPECT_LT((q - expected).norm(), 1e-4 * q.norm());
+  // Positive semi-definite (the p-v block is exactly rank 3: one held sample drives both).
+  const auto eig = Eigen::SelfAdjointEigenSolver<ErrCov>(q).eigenvalues();
+  EXPECT_GE(eig.minCoeff(), -1e-12 * eig.maxCoeff());
+}
+
+TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
+  std::mt19937_64 rng(3);
+  const ImuNoise n;
+  for (int trial = 0; trial < 10; ++trial) {
+    const NominalState x = sample_state(rng);
+    const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
+    const AugCov p0 = random_spd(rng);
+    AugCov f = AugCov::Identity();
+    f.topLeftCorner<err::kSize, err::kSize>() = error_transition(x, g, a, 0.005);
+    AugCov expected = f * p0 * f.transpose();
+    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, 0.005);
+    AugCov p = p0;
+    propagate_covariance(p, x, g, a, 0.005, n);
+    EXPECT_LT((p - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
+  }
+}
+
+template <int M, class H>
+void expect_jacobian(const NominalState& x, const Clones& clones, const Eigen::Matrix<double, M, kAugSize>& jac, H h,
+                     double tol, const char* what) {
+  // Numerical derivative over the augmented error state (clones perturbed in their NE slots).
+  for (int j = 0; j < kAugSize; ++j) {
+    const double eps = j >= err::kTheta.offset && j < err::kTheta.end() ? 1e-7 : 1e-5;
+    auto eval = [&](double e) {
+      NominalState xp = x;
+      Clones cp = clones;
+      if (j < err::kSize) {
+        xp = inject(x, unit(j, e));
+      } else {
+        const int k = (j - err::kSize) / kCloneDim;
+        cp[k].p_ne_m((j - err::kSize) % kCloneDim) += e;
+      }
+      return h(xp, cp);
+    };
+    const Eigen::Matrix<double, M, 1> col = (eval(eps) - eval(-eps)) / (2.0 * eps);
+    EXPECT_LT((col - jac.col(j)).norm(), tol * std::max(1.0, jac.col(j).norm())) << what << " column " << j;
+  }
+}
+
+TEST(EskfJacobian, AttitudeModel) {
+  std::mt19937_64 rng(5);
+  for (int trial = 0; trial < 20; ++trial) {
+    const NominalState x = sample_state(rng);
+    const Eigen::Vector3d h0 = attitude_h(x);
+    const Linearized<3> lin =
+        attitude_model(x, {h0(0) + 0.01, h0(1) - 0.01, h0(2) + 0.02}, Eigen::Vector3d(0.01, 0.01, 0.03));
+    ASSERT_TRUE(lin.ok);
+    EXPECT_NEAR(lin.y(0), 0.01, 1e-12);
+    expect_jacobian<3>(x, Clones{}, lin.h, [](const NominalState& s, const Clones&) { return attitude_h(s); }, 1e-6,
+                       "attitude");
+  }
+  // Gimbal lock is refused, not linearised.
+  NominalState up;
+  up.q_body_to_ned = geo::quat_from_euler({0.0, 1.5, 0.0});
+  EXPECT_FALSE(attitude_model(up, {0.0, 1.5, 0.0}, Eigen::Vector3d::Ones()).ok);
+}
+
+TEST(EskfJacobian, AttitudeInnovationWrapsAcrossPi) {
+  NominalState x;
+  x.q_body_to_ned = geo::quat_from_euler({0.0, 0.0, 3.13});
+  const Linearized<3> lin = attitude_model(x, {0.0, 0.0, -3.13}, Eigen::Vector3d::Ones());
+  EXPECT_NEAR(lin.y(2), 2.0 * std::numbers::pi - 6.26, 1e-9);
+}
+
+TEST(EskfJacobian, AltitudeModelWithTangentPlaneCurvature) {
+  std::mt19937_64 rng(9);
+  for (int trial = 0; trial < 10; ++trial) {
+    const NominalState x = sample_state(rng);
+    const Linearized<1> lin = altitude_model(x, 900.0, 500.0, 1.0);
+    expect_jacobian<1>(x, Clones{}, lin.h,
+                       [](const NominalState& s, const Clones&) {
+                         return Eigen::Matrix<double, 1, 1>(altitude_h(s, 500.0));
+                       },
+                       1e-6, "altitude");
+  }
+  // The curvature term is the one the exact local frame has: a point at the origin's altitude
+  // 5 km away lies about 2 m below the tangent plane, and still reads as the origin's altitude.
+  const geo::LocalFrame frame({46.8, 10.2, 500.0});
+  const geo::LatLonAlt far = frame.from_ned({3000.0, 4000.0, 0.0});
+  NominalState x;
+  x.p_ned_m = frame.to_ned({far.lat_deg, far.lon_deg, 500.0});
+  EXPECT_NEAR(x.p_ned_m.z(), 5000.0 * 5000.0 / (2.0 * kEarthRadiusM), 0.1);
+  EXPECT_NEAR(altitude_h(x, 500.0), 500.0, 0.02);
+}
+
+TEST(EskfJacobian, PositionModelWithTimeOffset) {
+  std::mt19937_64 rng(13);
+  for (double tau : {0.0, 0.0031, 0.2}) {
+    const NominalState x = sample_state(rng);
+    const Linearized<2> lin = position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau);
+    expect_jacobian<2>(x, Clones{}, lin.h,
+                       [tau](const NominalState& s, const Clones&) { return position_ne_h(s, tau); }, 1e-6, "position");
+  }
+}
+
+TEST(EskfJacobian, VoDisplacementModelIncludingTheClone) {
+  std::mt19937_64 rng(17);
+  for (int slot = 0; slot < kMaxClones; ++slot) {
+    const NominalState x = sample_state(rng);
+    Clones clones{};
+    for (int k = 0; k < kMaxClones; ++k) {
+      clones[k].active = true;
+      clones[k].t_s = k;
+      clones[k].p_ne_m = Eigen::Vector2d(10.0 * k, -5.0 * k);
+    }
+    const double tau = 0.004;
+    const Linearized<2> lin =
+        vo_displacement_model(x, clones, slot, Eigen::Vector2d(8.0, 1.0), Eigen::Matrix2d::Identity(), tau);
+    ASSERT_TRUE(lin.ok);
+    expect_jacobian<2>(x, clones, lin.h,
+                       [slot, tau](const NominalState& s, const Clones& c) { return vo_displacement_h(s, c, slot, tau); },
+                       1e-6, "vo");
+  }
+  Clones none{};
+  EXPECT_FALSE(vo_displacement_model(NominalState{}, none, 0, Eigen::Vector2d::Zero(), Eigen::Matrix2d::Identity(), 0).ok);
+}
+
+TEST(EskfJacobian, CloneCreation) {
+  std::mt19937_64 rng(19);
+  const NominalState x = sample_state(rng);
+  const double tau = 0.0025;
+  expect_jacobian<2>(x, Clones{}, clone_jacobian(tau),
+                     [tau](const NominalState& s, const Clones&) { return position_ne_h(s, tau); }, 1e-6, "clone");
+}
+
+TEST(EskfState, InjectAndDifferenceAreInverse) {
+  std::mt19937_64 rng(23);
+  std::normal_distribution<double> n(0.0, 0.1);
+  for (int trial = 0; trial < 20; ++trial) {
+    const NominalState x = sample_state(rng);
+    ErrVector d;
+    for (int i = 0; i < err::kSize; ++i) d(i) = n(rng);
+    EXPECT_LT((difference(inject(x, d), x) - d).norm(), 1e-12);
+    const NominalState y = from_vector(to_vector(x));
+    EXPECT_LT(difference(y, x).norm(), 1e-15);
+  }
+}
+
+TEST(EskfState, LeftJacobianOfSo3) {
+  const Eigen::Vector3d phi(0.3, -0.2, 0.5), d(1e-6, -2e-6, 1.5e-6);
+  const Eigen::Quaterniond lhs = geo::quat_exp(phi + d);
+  const Eigen::Quaterniond rhs = geo::quat_exp(so3_left_jacobian(phi) * d) * geo::quat_exp(phi);
+  EXPECT_LT(geo::quat_log(lhs * rhs.conjugate()).norm(), 1e-11);
+  EXPECT_LT((so3_left_jacobian(Eigen::Vector3d(1e-8, 0, 0)) - Eigen::Matrix3d::Identity()).norm(), 1e-8);
+}
+
+TEST(ChiSquare, KnownQuantiles) {
+  EXPECT_NEAR(chi2_quantile(1, 0.95), 3.841458820694124, 1e-9);
+  EXPECT_NEAR(chi2_quantile(2, 0.999), 13.815510557964274, 1e-9);
+  EXPECT_NEAR(chi2_quantile(3, 0.9999), 21.10751347, 1e-6);
+  EXPECT_NEAR(chi2_quantile(750, 0.025), 676.0, 1.0);
+  EXPECT_NEAR(chi2_cdf(2, -2.0 * std::log(0.05)), 0.95, 1e-12);
+  EXPECT_TRUE(std::isnan(chi2_quantile(0, 0.5)));
+}

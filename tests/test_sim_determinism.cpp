@@ -1,0 +1,237 @@
+// simulate() end to end on a small real map (NAIP farmland, 5 m): identical seeds give identical
+// dataset files, other seeds other files; the automatic route keeps every frame over imagery;
+// cloud spans give blank frames; route files are parsed strictly with file:line:column errors.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <sstream>
+
+#include <opencv2/imgproc.hpp>
+
+#include "dataset/dataset.hpp"
+#include "geo/attitude.hpp"
+#include "maps/geo_raster.hpp"
+#include "sim/camera.hpp"
+#include "sim/route.hpp"
+#include "sim/simulator.hpp"
+
+namespace orthonav::sim {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kNaip = std::string(ORTHONAV_SHARED_DIR) + "/data/naip_nd_2009_2020_4dates/m_4709963_se_14_1_20120731.tif";
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("orthonav_test_sim_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  return d;
+}
+
+SimConfig small_config(const fs::path& out, uint64_t seed) {
+  SimConfig c;
+  c.map_path = kNaip;
+  c.out_dir = out;
+  c.seed = seed;
+  c.duration_s = 10.0;
+  c.altitude_agl_m = 150.0;
+  c.image_width_px = 160;
+  c.image_height_px = 120;
+  c.season_strength = 1.0;
+  return c;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// Every regular file of a dataset folder (relative path -> bytes).
+std::map<std::string, std::string> files_of(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = slurp(e.path());
+  }
+  return out;
+}
+
+class SimDeterminism : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    a_ = temp_dir("a");
+    b_ = temp_dir("b");
+    c_ = temp_dir("c");
+    summary_a_ = simulate(small_config(a_, 5));
+    simulate(small_config(b_, 5));
+    simulate(small_config(c_, 6));
+  }
+  static void TearDownTestSuite() {
+    for (const fs::path& d : {a_, b_, c_}) fs::remove_all(d);
+  }
+  static fs::path a_, b_, c_;
+  static SimSummary summary_a_;
+};
+fs::path SimDeterminism::a_, SimDeterminism::b_, SimDeterminism::c_;
+SimSummary SimDeterminism::summary_a_;
+
+TEST_F(SimDeterminism, SameSeedGivesIdenticalFiles) {
+  const auto fa = files_of(a_), fb = files_of(b_);
+  ASSERT_EQ(fa.size(), fb.size());
+  EXPECT_EQ(fa.size(), 4u + 30u);  // flight.yaml, frames.csv, imu.csv, truth.csv + 30 frames
+  for (const auto& [name, bytes] : fa) {
+    ASSERT_TRUE(fb.count(name)) << name;
+    EXPECT_TRUE(bytes == fb.at(name)) << name << " differs between two runs with the same seed";
+  }
+}
+
+TEST_F(SimDeterminism, OtherSeedGivesOtherFiles) {
+  const auto fa = files_of(a_), fc = files_of(c_);
+  for (const char* name : {"imu.csv", "truth.csv", "frames.csv", "flight.yaml", "frames/000005.jpg"}) {
+    ASSERT_TRUE(fa.count(name) && fc.count(name)) << name;
+    EXPECT_NE(fa.at(name), fc.at(name)) << name;
+  }
+}
+
+TEST_F(SimDeterminism, DatasetLoadsBackAndIsConsistent) {
+  const dataset::Dataset ds = dataset::load_dataset(a_);
+  EXPECT_EQ(summary_a_.frames, 30);
+  EXPECT_EQ(summary_a_.imu_samples, 2001);
+  ASSERT_EQ(ds.frames.size(), 30u);
+  ASSERT_EQ(ds.imu.size(), 2001u);
+  EXPECT_DOUBLE_EQ(ds.imu.front().t_s, 0.0);
+  EXPECT_NEAR(ds.imu.back().t_s, 10.0, 1e-9);
+  EXPECT_EQ(ds.flight.map, kNaip);
+  EXPECT_EQ(ds.flight.camera.width_px, 160);
+  const std::vector<dataset::TruthRecord> truth = dataset::load_truth(a_);
+  ASSERT_EQ(truth.size(), ds.frames.size());
+  for (size_t i = 0; i < truth.size(); ++i) {
+    EXPECT_DOUBLE_EQ(truth[i].t_s, ds.frames[i].t_s);
+    EXPECT_NEAR(*ds.frames[i].alt_m, truth[i].position.alt_m, 3.0);  // baro
+    EXPECT_NEAR(truth[i].position.alt_m, 150.0, 10.0);
+  }
+  // The initial fix is GPS-like: a few metres off the truth at the start.
+  const double fix_err = geo::distance_m({ds.flight.initial_fix.lat_deg, ds.flight.initial_fix.lon_deg},
+                                         {truth[0].position.lat_deg, truth[0].position.lon_deg});
+  EXPECT_LT(fix_err, 25.0);
+  EXPECT_GT(ds.flight.initial_v_ned_mps.head<2>().norm(), 15.0);
+  const cv::Mat img = ds.load_image(ds.frames[3]);
+  EXPECT_EQ(img.cols, 160);
+  EXPECT_EQ(img.rows, 120);
+}
+
+TEST_F(SimDeterminism, RouteKeepsEveryFootprintOverImagery) {
+  EXPECT_EQ(summary_a_.frames_missing_imagery, 0);
+  EXPECT_TRUE(summary_a_.automatic_route);
+  // Independently, from the written truth: every probed ground point of every frame has imagery.
+  const maps::GeoRaster map = maps::GeoRaster::open(kNaip);
+  const dataset::Dataset ds = dataset::load_dataset(a_);
+  for (const dataset::TruthRecord& t : dataset::load_truth(a_)) {
+    const geo::LocalFrame frame({t.position.lat_deg, t.position.lon_deg, ds.flight.ground_elevation_m});
+    const Eigen::Quaterniond q = geo::quat_from_euler(
+        {geo::deg2rad(*t.roll_deg), geo::deg2rad(*t.pitch_deg), geo::deg2rad(*t.yaw_deg)});
+    const CameraPose pose = camera_pose(ds.flight.camera, Eigen::Vector3d(0, 0, -(t.position.alt_m - ds.flight.ground_elevation_m)), q);
+    for (const Eigen::Vector2d& px : footprint_probe_pixels(ds.flight.camera, 4)) {
+      const auto g = ground_point(ds.flight.camera, pose, px, 0.0);
+      ASSERT_TRUE(g.has_value());
+      const geo::LatLonAlt lla = frame.from_ned(*g);
+      EXPECT_TRUE(map.has_imagery_at({lla.lat_deg, lla.lon_deg})) << "frame at t=" << t.t_s;
+    }
+  }
+}
+
+TEST(SimOutput, BlankSpansGiveCloudFrames) {
+  const fs::path out = temp_dir("blank");
+  SimConfig c = small_config(out, 9);
+  c.blank_spans_s = {{3.0, 5.0}};
+  const SimSummary s = simulate(c);
+  EXPECT_EQ(s.blank_frames, 6);  // frames at 3.17 .. 4.83 s
+  const dataset::Dataset ds = dataset::load_dataset(out);
+  ASSERT_EQ(ds.frames.size(), 30u);
+  for (const dataset::FrameRecord& f : ds.frames) {
+    cv::Mat grey, fine, coarse;
+    cv::cvtColor(ds.load_image(f), grey, cv::COLOR_BGR2GRAY);
+    grey.convertTo(grey, CV_32F);
+    // Band-pass (above pixel noise, below vignetting): what a feature tracker could hold on to.
+    cv::GaussianBlur(grey, fine, cv::Size(0, 0), 1.5);
+    cv::GaussianBlur(grey, coarse, cv::Size(0, 0), 6.0);
+    cv::Scalar mean, sd, texture_mean, texture;
+    cv::meanStdDev(grey, mean, sd);
+    cv::meanStdDev(fine - coarse, texture_mean, texture);
+    const bool blank = f.t_s >= 3.0 && f.t_s < 5.0;
+    if (blank) {
+      EXPECT_GT(mean[0], 170.0) << f.image;
+      EXPECT_LT(texture[0], 2.0) << f.image;
+    } else {
+      EXPECT_LT(mean[0], 170.0) << f.image;
+      EXPECT_GT(texture[0], 2.5) << f.image;
+    }
+  }
+  fs::remove_all(out);
+}
+
+TEST(SimRoute, ParsesRouteFiles) {
+  const auto r = parse_route_text(
+      "# survey\nlat_deg,lon_deg,alt_agl_m\n47.1, 9.5, 300\n\n47.11,9.51,   # default altitude\n47.12,9.49,250 # last\n",
+      "route.csv");
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_DOUBLE_EQ(r[0].position.lat_deg, 47.1);
+  EXPECT_DOUBLE_EQ(*r[0].alt_agl_m, 300.0);
+  EXPECT_FALSE(r[1].alt_agl_m.has_value());
+  EXPECT_DOUBLE_EQ(*r[2].alt_agl_m, 250.0);
+  EXPECT_EQ(parse_route_text("lat_deg,lon_deg\r\n1,2\r\n3,4\r\n", "r").size(), 2u);
+}
+
+TEST(SimRoute, BadRouteFileNamesFileLineAndColumn) {
+  auto message = [](const std::string& text) {
+    try {
+      parse_route_text(text, "route.csv");
+    } catch (const SimError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(message("lat_deg,lon_deg\n47.1,9.5\n47.2,9.x5\n").rfind("route.csv:3:6: '9.x5' is not a number", 0), 0u)
+      << message("lat_deg,lon_deg\n47.1,9.5\n47.2,9.x5\n");
+  EXPECT_EQ(message("lat,lon\n1,2\n").rfind("route.csv:1:1:", 0), 0u);
+  EXPECT_EQ(message("lat_deg,lon_deg\n95,2\n1,2\n").rfind("route.csv:2:1: latitude", 0), 0u);
+  EXPECT_EQ(message("lat_deg,lon_deg\n1,2,3\n1,2\n").rfind("route.csv:2:5:", 0), 0u);
+  EXPECT_EQ(message("lat_deg,lon_deg,alt_agl_m\n1,2,5\n1,2\n").rfind("route.csv:2:5: altitude", 0), 0u);
+  EXPECT_NE(message("lat_deg,lon_deg\n1,2\n").find("at least two waypoints"), std::string::npos);
+
+  // Through simulate(), a bad file is a SimError naming the file and line.
+  const fs::path dir = temp_dir("route");
+  fs::create_directories(dir);
+  std::ofstream(dir / "bad.csv") << "lat_deg,lon_deg\n47.0,-99.3\nnorth,-99.2\n";
+  SimConfig c = small_config(dir / "out", 1);
+  c.route_file = (dir / "bad.csv").string();
+  try {
+    simulate(c);
+    ADD_FAILURE() << "no error for a bad route file";
+  } catch (const SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.csv:3:1:"), std::string::npos) << e.what();
+  }
+  fs::remove_all(dir);
+}
+
+TEST(SimOutput, RejectsBadConfiguration) {
+  SimConfig c = small_config(temp_dir("cfg"), 1);
+  c.map_path = "/nonexistent/map.tif";
+  EXPECT_THROW(simulate(c), SimError);
+  c = small_config(temp_dir("cfg"), 1);
+  c.duration_s = -1.0;
+  EXPECT_THROW(simulate(c), SimError);
+  c = small_config(temp_dir("cfg"), 1);
+  c.altitude_agl_m = 2500.0;  // footprint larger than the 4.7 km map
+  try {
+    simulate(c);
+    ADD_FAILURE() << "no error for a footprint larger than the map";
+  } catch (const SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("map too small"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace orthonav::sim

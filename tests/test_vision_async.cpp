@@ -1,0 +1,249 @@
+// Keyframe policy, the asynchronous match worker (never blocks, bounded, results stamped with the
+// frame time) and the re-localization search logic (ranked regions, widening, operator hint, events).
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <thread>
+
+#include "vision/keyframe_policy.hpp"
+#include "vision/match_worker.hpp"
+#include "vision/relocalization.hpp"
+#include "vision_test_support.hpp"
+
+using namespace orthonav;
+using namespace orthonav::vision;
+
+namespace {
+
+int count_matches(KeyframePolicy& p, KeyframeInputs in, int frames) {
+  int n = 0;
+  for (int i = 0; i < frames; ++i) {
+    in.frame_index = i;
+    n += p.decide(in).match;
+  }
+  return n;
+}
+
+// Pretends to match: takes `delay`, succeeds when the request's prior is north of 0 deg.
+class SlowMatcher final : public SatelliteMatcher {
+ public:
+  explicit SlowMatcher(std::chrono::milliseconds d) : delay(d) {}
+  std::chrono::milliseconds delay;
+  std::atomic<int> calls{0};
+  std::string name() const override { return "slow"; }
+  SatelliteFix match(const MatchRequest& r, const maps::MapSource&) override {
+    ++calls;
+    std::this_thread::sleep_for(delay);
+    SatelliteFix f;
+    f.t_frame_s = r.t_frame_s;
+    f.ok = r.predicted.lat_deg > 0;
+    f.reason = f.ok ? NoFixReason::kNone : NoFixReason::kWeakPeak;
+    f.position = r.predicted;
+    return f;
+  }
+};
+
+double ne_distance(const geo::LatLon& a, const geo::LatLon& b) { return geo::horizontal_error_m(a, b); }
+
+}  // namespace
+
+TEST(KeyframePolicy, PeriodicThermalAndUrgent) {
+  KeyframePolicy p;
+  EXPECT_EQ(count_matches(p, {}, 50), 10);  // every 5th frame
+  p.reset();
+  KeyframeInputs warm;
+  warm.thermal = ThermalLevel::kWarm;
+  EXPECT_EQ(count_matches(p, warm, 48), 6);  // every 8th
+  p.reset();
+  KeyframeInputs hot;
+  hot.thermal = ThermalLevel::kHot;
+  EXPECT_EQ(count_matches(p, hot, 48), 4);  // every 12th
+  p.reset();
+  KeyframeInputs crit;
+  crit.thermal = ThermalLevel::kCritical;
+  crit.vo_lost = true;
+  EXPECT_EQ(count_matches(p, crit, 30), 0);  // >80 C: VO + IMU only
+  p.reset();
+  KeyframeInputs drift;
+  drift.horiz_sigma_m = 75.0;  // 70 % of the 100 m budget
+  EXPECT_EQ(count_matches(p, drift, 20), 20);
+  p.reset();
+  KeyframeInputs lost;
+  lost.vo_lost = true;
+  lost.thermal = ThermalLevel::kHot;
+  EXPECT_EQ(count_matches(p, lost, 21), 7);  // urgent but hot: every 3rd
+  p.reset();
+  KeyframeInputs reloc;
+  reloc.relocalizing = true;
+  EXPECT_EQ(p.decide(reloc).reason, "relocalizing");
+  // A match the worker could not take is retried on the next frame.
+  p.reset();
+  KeyframeInputs in;
+  in.frame_index = 0;
+  EXPECT_TRUE(p.decide(in).match);
+  p.cancel_last();
+  in.frame_index = 1;
+  EXPECT_TRUE(p.decide(in).match);
+  in.frame_index = 2;
+  EXPECT_FALSE(p.decide(in).match);
+}
+
+TEST(MatchWorker, NeverBlocksAndStampsFrameTime) {
+  SlowMatcher slow(std::chrono::milliseconds(300));
+  const vtest::ImageMapSource map(cv::Mat(10, 10, CV_8UC3), {1, 0}, {0, 1});
+  MatchWorker worker(slow, map, 2);
+  double worst_submit_ms = 0;
+  const auto t_all = std::chrono::steady_clock::now();
+  for (int i = 0; i < 6; ++i) {
+    MatchJob job;
+    job.id = std::uint64_t(i);
+    job.request.t_frame_s = 10.0 + i;
+    job.request.predicted = {1.0, 1.0};
+    job.request.image = cv::Mat(720, 960, CV_8UC3, cv::Scalar::all(i));
+    const auto t0 = std::chrono::steady_clock::now();
+    worker.submit(std::move(job));
+    worst_submit_ms = std::max(worst_submit_ms, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  // A copy of the frame, never a wait for the match in progress (generous for a loaded machine).
+  EXPECT_LT(worst_submit_ms, 100.0);
+  const double all_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_all).count();
+  EXPECT_LT(all_ms, 250.0);
+  ASSERT_TRUE(worker.wait_idle(5.0));
+  const auto out = worker.poll();
+  EXPECT_EQ(worker.submitted(), 6u);
+  EXPECT_GE(worker.dropped(), 2u);  // bounded queue of 2 behind a running match
+  EXPECT_EQ(out.size() + worker.dropped(), 6u);
+  for (const auto& o : out) {
+    EXPECT_EQ(o.fix.t_frame_s, 10.0 + double(o.id));
+    EXPECT_TRUE(o.fix.ok);
+  }
+  EXPECT_EQ(out.back().id, 5u);  // the newest request always survives
+  EXPECT_TRUE(worker.poll().empty());
+}
+
+TEST(MatchWorker, ShutsDownWhileBusy) {
+  SlowMatcher slow(std::chrono::milliseconds(100));
+  const vtest::ImageMapSource map(cv::Mat(10, 10, CV_8UC3), {1, 0}, {0, 1});
+  const auto t0 = std::chrono::steady_clock::now();
+  {
+    MatchWorker worker(slow, map, 3);
+    for (int i = 0; i < 3; ++i) {
+      MatchJob job;
+      job.request.image = cv::Mat(10, 10, CV_8UC3);
+      worker.submit(std::move(job));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  // Finishes only the match in progress.
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 0.5);
+  EXPECT_EQ(slow.calls.load(), 1);
+}
+
+TEST(Relocalizer, NormalModeThenSearchAfterRejectedStreak) {
+  Relocalizer r;
+  const geo::LatLon dr{47.0, 8.0};
+  const Eigen::Matrix2d cov = Eigen::Matrix2d::Identity() * 400.0;
+  KeyframePlan p = r.plan_keyframe(1.0, dr, cov);
+  ASSERT_EQ(p.regions.size(), 1u);
+  EXPECT_FALSE(p.searching);
+  EXPECT_EQ(p.regions[0].radius_m, 0.0);  // the matcher's own 3 sigma
+  r.on_result(p.id, false, 1.0);
+  EXPECT_FALSE(r.searching());
+  p = r.plan_keyframe(2.0, dr, cov);
+  r.on_result(p.id, false, 2.0);
+  EXPECT_TRUE(r.searching());  // two rejected keyframes in a row
+  auto ev = r.take_events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].kind, RelocEvent::Kind::kSearchStarted);
+
+  // Searching: three regions per keyframe, best (nearest the dead-reckoned position) first.
+  double max_offset = 0;
+  for (int k = 0; k < 12; ++k) {
+    p = r.plan_keyframe(3.0 + k, dr, cov);
+    ASSERT_EQ(p.regions.size(), 3u);
+    double last_offset = -1;
+    for (const auto& reg : p.regions) {
+      EXPECT_GE(reg.offset_m, last_offset - 1e-6);
+      last_offset = reg.offset_m;
+      max_offset = std::max(max_offset, reg.offset_m);
+      EXPECT_EQ(reg.radius_m, RelocOptions{}.region_radius_m);
+      EXPECT_NEAR(ne_distance(reg.center, dr), reg.offset_m, 1.0);
+    }
+    if (k == 0) {
+      EXPECT_NEAR(p.regions[0].offset_m, 0.0, 1e-6);
+    }
+    for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, 3.0 + k);
+  }
+  EXPECT_GT(max_offset, RelocOptions{}.initial_search_radius_m);  // widened beyond the first disc
+  EXPECT_GT(r.current_search_radius_m(), RelocOptions{}.initial_search_radius_m);
+  // Requests: at 3 failed keyframes, then every 3 more (2 normal + 12 searching = 14 failures).
+  ev = r.take_events();
+  int requests = 0;
+  for (const auto& e : ev) requests += e.kind == RelocEvent::Kind::kRelocalizationRequest;
+  EXPECT_EQ(requests, 4);  // at 3, 6, 9, 12
+  EXPECT_EQ(r.consecutive_failures(), 14);
+
+  // A fix from any region re-anchors.
+  p = r.plan_keyframe(20.0, dr, cov);
+  r.on_result(p.id, false, 20.0);
+  r.on_result(p.id, true, 20.0);
+  r.on_result(p.id, false, 20.0);  // late result of a decided keyframe: ignored
+  EXPECT_FALSE(r.searching());
+  EXPECT_EQ(r.consecutive_failures(), 0);
+  ev = r.take_events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].kind, RelocEvent::Kind::kReanchored);
+  EXPECT_EQ(r.plan_keyframe(21.0, dr, cov).regions.size(), 1u);
+}
+
+TEST(Relocalizer, VoLossAndOperatorHint) {
+  Relocalizer r;
+  const Eigen::Matrix2d cov = Eigen::Matrix2d::Identity() * 2500.0;
+  geo::LatLon dr{46.8, 10.2};
+  r.on_vo(5.0, false);
+  EXPECT_FALSE(r.searching());
+  r.on_vo(6.0, true);
+  EXPECT_TRUE(r.searching());
+  // Operator says we are 2 km east of the dead-reckoned position; the aircraft then flies 300 m north.
+  const geo::LatLon hint = geo::destination(dr, 90.0, 2000.0);
+  r.on_operator_hint(7.0, hint, dr);
+  dr = geo::destination(dr, 0.0, 300.0);
+  const geo::LatLon hint_now = geo::destination(hint, 0.0, 300.0);
+  int regions = 0;
+  for (int k = 0; k < 3; ++k) {
+    const KeyframePlan p = r.plan_keyframe(8.0 + k, dr, cov);
+    EXPECT_TRUE(p.around_hint);
+    for (const auto& reg : p.regions) {
+      ++regions;
+      const geo::LocalFrame f({hint_now.lat_deg, hint_now.lon_deg, 0});
+      const Eigen::Vector3d ned = f.to_ned({reg.center.lat_deg, reg.center.lon_deg, 0});
+      EXPECT_LE(std::abs(ned.x()), 500.0 + 1.0);  // +-500 m around the (carried) hint
+      EXPECT_LE(std::abs(ned.y()), 500.0 + 1.0);
+    }
+    for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, 8.0 + k);
+  }
+  EXPECT_EQ(regions, 9);  // the hint square is covered by 9 regions of 250 m
+  // Then it widens around the hint.
+  const KeyframePlan wider = r.plan_keyframe(12.0, dr, cov);
+  ASSERT_FALSE(wider.regions.empty());
+  EXPECT_GT(ne_distance(wider.regions[0].center, hint_now), 300.0);
+  EXPECT_LT(ne_distance(wider.regions[0].center, hint_now), 1300.0);
+  bool hint_event = false;
+  for (const auto& e : r.take_events()) hint_event |= e.kind == RelocEvent::Kind::kHintReceived;
+  EXPECT_TRUE(hint_event);
+}
+
+TEST(Relocalizer, SkipsRegionsWithoutImagery) {
+  // Imagery only north of the dead-reckoned position.
+  const geo::LatLon dr{10.0, 20.0};
+  const vtest::ImageMapSource north(cv::Mat(10, 10, CV_8UC3), {10.2, 19.8}, {10.0005, 20.2});
+  Relocalizer r({}, &north);
+  r.on_vo(0.0, true);
+  for (int k = 0; k < 4; ++k) {
+    const KeyframePlan p = r.plan_keyframe(k, dr, Eigen::Matrix2d::Identity() * 100.0);
+    ASSERT_FALSE(p.regions.empty());
+    for (const auto& reg : p.regions) EXPECT_GT(reg.center.lat_deg, 10.0);
+    for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, k);
+  }
+}
