@@ -33,7 +33,9 @@ void DeadReckoningEstimator::on_imu(const ImuInput& imu) {
     const double dt = imu.t_s - t_state_s_;
     if (dt > config_.max_imu_gap_s) {
       state_.p_ned_m += state_.v_ned_mps * dt;
-      gap_sigma_m_ = std::hypot(gap_sigma_m_, 0.5 * config_.accel_error_mps2 * dt * dt * 4.0);
+      // Constant velocity over a gap ignores the real acceleration too: budget 4x the accel error.
+      constexpr double kGapAccelFactor = 4.0;
+      gap_sigma_m_ = std::hypot(gap_sigma_m_, 0.5 * kGapAccelFactor * config_.accel_error_mps2 * dt * dt);
     } else if (dt > 0.0) {
       state_ = strapdown_step(state_, last_imu_->gyro_radps, last_imu_->accel_mps2, dt);
     }

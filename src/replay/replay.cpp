@@ -190,15 +190,18 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
 
   report.score = score::compute_score(run_result.estimates, truth, run_result.timings);
   if (nav && map) report.fixes = summarize_fixes(*nav, truth, out_dir / "fixes.csv");
-  std::unique_ptr<maps::GeoRaster> background;
-  if (!ds.flight.map.empty()) {
+  // The matcher's map doubles as the report background; only the baseline run opens it here.
+  const maps::GeoRaster* background = dynamic_cast<const maps::GeoRaster*>(map.get());
+  std::unique_ptr<maps::GeoRaster> opened;
+  if (!background && !ds.flight.map.empty()) {
     try {
-      background = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(ds.map_path().string(), maps::RasterOpenOptions{2.0, ""}));
+      opened = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(ds.map_path().string(), maps::RasterOpenOptions{2.0, ""}));
+      background = opened.get();
     } catch (const maps::MapError& e) {
       spdlog::warn("report drawn without a map background: {}", e.what());
     }
   }
-  score::write_report(out_dir, report.score, background.get(), options.title.empty() ? ds.flight.name : options.title);
+  score::write_report(out_dir, report.score, background, options.title.empty() ? ds.flight.name : options.title);
   return report;
 }
 
