@@ -105,6 +105,20 @@ TEST(GeoRaster, DecimatedReadKeepsGeoreference) {
   EXPECT_NEAR((pf.y + 0.5) * sy - 0.5, pc.y, 1e-6);
 }
 
+TEST(GeoRaster, CuttingWindowsLeavesTheMapUntouched) {
+  // Regression: a coarse window used to blur the map's own pixels in place, so every match degraded
+  // the map a little more and a region searched often stopped matching at all.
+  const auto map = maps::GeoRaster::open(kFtan);
+  const cv::Mat before = map.image().clone();
+  const maps::WindowRequest req{map.bounds().center(), 2.4, 0.0, 600, 600};
+  const maps::MapWindow first = map.window(req);
+  for (int i = 0; i < 3; ++i) map.window(req);
+  const maps::MapWindow again = map.window(req);
+  EXPECT_EQ(cv::norm(map.image(), before, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(first.image, again.image, cv::NORM_INF), 0.0);
+  EXPECT_GT(first.valid_fraction, 0.99);
+}
+
 TEST(GeoRaster, UtmGeoTiffWindowsNorthUpAndRotated) {
   const fs::path file = temp_dir() / "utm.tif";
   const double e0 = 580000.0, n0 = 5180000.0;

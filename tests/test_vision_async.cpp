@@ -167,12 +167,12 @@ TEST(Relocalizer, NormalModeThenSearchAfterRejectedStreak) {
       EXPECT_GE(reg.offset_m, last_offset - 1e-6);
       last_offset = reg.offset_m;
       max_offset = std::max(max_offset, reg.offset_m);
-      EXPECT_EQ(reg.radius_m, RelocOptions{}.region_radius_m);
+      EXPECT_EQ(reg.radius_m, RelocOptions{}.region_radius_m);  // 3 sigma (60 m) is smaller
       EXPECT_NEAR(ne_distance(reg.center, dr), reg.offset_m, 1.0);
     }
-    if (k == 0) {
-      EXPECT_NEAR(p.regions[0].offset_m, 0.0, 1e-6);
-    }
+    // Every keyframe retries the dead-reckoned position itself (new ground, maybe no cloud now).
+    EXPECT_NEAR(p.regions[0].offset_m, 0.0, 1e-6);
+    EXPECT_GT(p.regions[1].offset_m, 0.5 * RelocOptions{}.region_radius_m);
     for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, 3.0 + k);
   }
   EXPECT_GT(max_offset, RelocOptions{}.initial_search_radius_m);  // widened beyond the first disc
@@ -223,12 +223,19 @@ TEST(Relocalizer, VoLossAndOperatorHint) {
     }
     for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, 8.0 + k);
   }
-  EXPECT_EQ(regions, 9);  // the hint square is covered by 9 regions of 250 m
+  EXPECT_EQ(regions, 9);
+  // The hint square's 9 cells of 333 m: the centre (hint) each keyframe plus 2 of the 8 outer cells.
+  for (int k = 3; k < 5; ++k) {
+    const KeyframePlan p = r.plan_keyframe(8.0 + k, dr, cov);
+    ASSERT_EQ(p.regions.size(), 3u);
+    EXPECT_LT(ne_distance(p.regions[0].center, hint_now), 1.0);
+    for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, 8.0 + k);
+  }
   // Then it widens around the hint.
   const KeyframePlan wider = r.plan_keyframe(12.0, dr, cov);
-  ASSERT_FALSE(wider.regions.empty());
-  EXPECT_GT(ne_distance(wider.regions[0].center, hint_now), 300.0);
-  EXPECT_LT(ne_distance(wider.regions[0].center, hint_now), 1300.0);
+  ASSERT_EQ(wider.regions.size(), 3u);
+  EXPECT_GT(ne_distance(wider.regions[1].center, hint_now), 300.0);
+  EXPECT_LT(ne_distance(wider.regions[1].center, hint_now), 1300.0);
   bool hint_event = false;
   for (const auto& e : r.take_events()) hint_event |= e.kind == RelocEvent::Kind::kHintReceived;
   EXPECT_TRUE(hint_event);

@@ -102,10 +102,14 @@ MapWindow GeoRaster::window(const WindowRequest& req) const {
   if (roi.area() <= 0) return w;
   map_xy -= cv::Scalar(roi.x, roi.y);
   // Downsampling windows are pre-filtered so they look like an image taken at that resolution.
-  cv::Mat source = image_(roi);
+  // The blur writes into a fresh buffer: image_(roi) shares the map's pixels, and a const map must
+  // stay bit-identical however many windows are cut from it.
+  cv::Mat source;
   if (ratio > 1.5) {
     const int k = static_cast<int>(std::lround(ratio)) | 1;
     cv::blur(image_(roi), source, cv::Size(k, k));
+  } else {
+    source = image_(roi);
   }
   cv::remap(source, w.image, map_xy, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));
   cv::remap(valid_(roi), w.valid, map_xy, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar::all(0));

@@ -106,7 +106,17 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
     vision::SatelliteFix fix = matcher_.match(req, *map_);
     stats_.match_ms_total += fix.diag.ms_total;
     stats_.match_ms_max = std::max(stats_.match_ms_max, fix.diag.ms_total);
-    pending_.push_back({frame.t_s + config_.match_latency_s, plan.id, std::move(fix)});
+    MatchAttempt a;
+    a.t_frame_s = frame.t_s;
+    a.searched_around = region.center;
+    a.region_offset_m = region.offset_m;
+    a.ok = fix.ok;
+    a.reason = fix.reason;
+    a.position = fix.position;
+    a.sigma_m = fix.ok ? std::sqrt(fix.cov_ne_m2.trace()) : 0.0;
+    a.diag = fix.diag;
+    attempts_.push_back(a);
+    pending_.push_back({frame.t_s + config_.match_latency_s, plan.id, attempts_.size() - 1, std::move(fix)});
   }
   if (plan.regions.empty()) reloc_.on_result(plan.id, false, frame.t_s);
 }
@@ -121,6 +131,7 @@ void NavPipeline::deliver_due_fixes(double t_s) {
       const auto outcome = filter_.on_sat_fix({p.fix.t_frame_s, p.fix.position, p.fix.cov_ne_m2});
       fused = accepted(outcome);
       fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
+      attempts_[p.attempt].fused = fused;
       if (!fused) events_.push_back("fix at t=" + std::to_string(p.fix.t_frame_s) + " rejected: " + to_string(outcome));
       fixes_.push_back({p.fix.t_frame_s, p.fix.position, std::sqrt(p.fix.cov_ne_m2.trace()), fused});
     }

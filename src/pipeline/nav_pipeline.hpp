@@ -52,6 +52,20 @@ struct FixRecord {
   bool fused = false;
 };
 
+// Every match the pipeline ran (one per search region), for matches.csv and tuning.
+struct MatchAttempt {
+  double t_frame_s = 0.0;
+  geo::LatLon searched_around;  // the region's centre (the prediction in normal flight)
+  double region_offset_m = 0.0; // centre's distance from the prediction (re-localization rings)
+  double heading_offset_deg = 0.0;  // the heading correction applied to the autopilot yaw
+  bool ok = false;
+  bool fused = false;
+  vision::NoFixReason reason = vision::NoFixReason::kBadInput;
+  geo::LatLon position;
+  double sigma_m = 0.0;
+  vision::MatchDiagnostics diag;
+};
+
 class NavPipeline final : public estimation::Estimator {
  public:
   // map may be null: the pipeline then runs IMU + VO only.
@@ -70,6 +84,7 @@ class NavPipeline final : public estimation::Estimator {
 
   const PipelineStats& stats() const { return stats_; }
   const std::vector<FixRecord>& fixes() const { return fixes_; }
+  const std::vector<MatchAttempt>& match_attempts() const { return attempts_; }
   // Human-readable events (re-localization requests, re-anchoring, rejected fixes) since last call.
   std::vector<std::string> take_events();
 
@@ -77,6 +92,7 @@ class NavPipeline final : public estimation::Estimator {
   struct PendingFix {
     double deliver_at_s;
     std::uint64_t keyframe_id;
+    std::size_t attempt;  // index into attempts_
     vision::SatelliteFix fix;
   };
   void deliver_due_fixes(double t_s);
@@ -93,6 +109,7 @@ class NavPipeline final : public estimation::Estimator {
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;
   std::vector<FixRecord> fixes_;
+  std::vector<MatchAttempt> attempts_;
   std::vector<std::string> events_;
   PipelineStats stats_;
   std::int64_t frame_index_ = 0;

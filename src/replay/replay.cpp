@@ -99,6 +99,31 @@ FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dat
   return s;
 }
 
+// Every match attempt with its diagnostics and, for fixes, the error against truth (matches.csv):
+// the table to read when tuning the matcher or the re-localization search.
+void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<dataset::TruthRecord>& truth,
+                          const std::filesystem::path& csv) {
+  std::ofstream out(csv);
+  out << "t_s,region_offset_m,search_radius_m,prior_error_m,heading_offset_deg,ok,fused,reason,error_m,sigma_m,"
+         "peak,uniqueness,peak_to_sidelobe,inliers,patches,rotation_deg,scale,frame_structure,ms\n";
+  for (const auto& a : p.match_attempts()) {
+    auto it = std::lower_bound(truth.begin(), truth.end(), a.t_frame_s - 1e-3,
+                               [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
+    const bool has_truth = it != truth.end() && std::abs(it->t_s - a.t_frame_s) <= 1e-3;
+    const geo::LatLon tr = has_truth ? geo::LatLon{it->position.lat_deg, it->position.lon_deg} : geo::LatLon{};
+    const double prior_err = has_truth ? geo::distance_m(a.searched_around, tr) : -1.0;
+    const double err = has_truth && a.ok ? geo::distance_m(a.position, tr) : -1.0;
+    const auto& d = a.diag;
+    char line[512];
+    std::snprintf(line, sizeof line,
+                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f\n", a.t_frame_s,
+                  a.region_offset_m, d.search_radius_m, prior_err, a.heading_offset_deg, a.ok ? 1 : 0, a.fused ? 1 : 0,
+                  vision::to_string(a.reason), err, a.sigma_m, d.peak_score, d.uniqueness, d.peak_to_sidelobe,
+                  d.patches_inliers, d.patches_tried, d.rotation_deg, d.scale, d.frame_structure, d.ms_total);
+    out << line;
+  }
+}
+
 }  // namespace
 
 RunResult run(const dataset::Dataset& ds, estimation::Estimator& estimator) {
@@ -189,7 +214,10 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   if (!report.has_truth) return report;
 
   report.score = score::compute_score(run_result.estimates, truth, run_result.timings);
-  if (nav && map) report.fixes = summarize_fixes(*nav, truth, out_dir / "fixes.csv");
+  if (nav && map) {
+    report.fixes = summarize_fixes(*nav, truth, out_dir / "fixes.csv");
+    write_match_attempts(*nav, truth, out_dir / "matches.csv");
+  }
   // The matcher's map doubles as the report background; only the baseline run opens it here.
   const maps::GeoRaster* background = dynamic_cast<const maps::GeoRaster*>(map.get());
   std::unique_ptr<maps::GeoRaster> opened;

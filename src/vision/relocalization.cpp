@@ -122,6 +122,10 @@ KeyframePlan Relocalizer::plan_keyframe(double t_s, const geo::LatLon& dr, const
     plan.around_hint = true;
   }
   const double first_ring = std::max({o_.initial_search_radius_m, three_sigma(dr_cov), o_.region_radius_m});
+  // The most probable region (the dead-reckoned or hinted position itself) is in every keyframe's
+  // plan: each keyframe brings new ground, so a region that failed under a cloud may match now.
+  if (!coverage_ || coverage_->has_imagery_at(base))
+    plan.regions.push_back({base, std::max(o_.region_radius_m, std::min(three_sigma(dr_cov), first_ring)), 0.0});
   for (int guard = 0; guard < 64 && int(plan.regions.size()) < o_.regions_per_keyframe; ++guard) {
     if (cursor_ >= candidates_ne_m_.size()) {
       if (hint_ && pass_ == Pass::kNone) {
@@ -136,6 +140,7 @@ KeyframePlan Relocalizer::plan_keyframe(double t_s, const geo::LatLon& dr, const
       continue;
     }
     const Eigen::Vector2d off = candidates_ne_m_[cursor_++];
+    if (off.norm() < 0.5 * o_.region_radius_m) continue;  // the centre region covers it
     const geo::LatLon c = offset(base, off);
     if (coverage_ && !coverage_->has_imagery_at(c)) continue;
     plan.regions.push_back({c, o_.region_radius_m, off.norm()});

@@ -1,6 +1,7 @@
 // Re-localization search (requirement V4): in normal flight each keyframe searches around the
 // prediction; after VO loss or a streak of rejected keyframes it searches candidate regions ranked
-// by distance to the dead-reckoned position, three per keyframe, widening ring by ring, and asks the
+// by distance to the dead-reckoned position, three per keyframe (the dead-reckoned position itself
+// always first, then the next two candidates), widening ring by ring, and asks the
 // operator for help after 3 failed keyframes; an operator hint focuses the search to +-500 m around it.
 // Pure logic: times and positions are passed in; the caller runs the matches (MatchWorker).
 #pragma once
