@@ -4,6 +4,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <sstream>
@@ -11,6 +12,7 @@
 #include "dataset/dataset.hpp"
 #include "maps/geo_raster.hpp"
 #include "replay/replay.hpp"
+#include "replay/vo_check.hpp"
 #include "score/score.hpp"
 #include "sim/simulator.hpp"
 
@@ -56,6 +58,13 @@ void print_report(const replay::ReplayReport& report) {
               << " fused), false fixes (>30 m) " << f.false_fixes << " (" << f.false_fused
               << " fused), fix error median " << f.median_error_m << " m, p95 " << f.p95_error_m << " m, max "
               << f.max_error_m << " m; re-localization requests " << f.relocalization_requests << "\n";
+    if (f.baseline) {
+      const auto& b = *f.baseline;
+      std::cout << "naive baseline on the same " << b.keyframes << " keyframes: ours " << b.ours_fixes << " fixes ("
+                << b.ours_false << " false, median " << b.ours_median_error_m << " m, " << b.ours_ms_mean
+                << " ms/keyframe); naive SIFT " << b.naive_fixes << " fixes (" << b.naive_false << " false, median "
+                << b.naive_median_error_m << " m, " << b.naive_ms_mean << " ms/keyframe)\n";
+    }
   }
   std::cout << "estimator: " << report.estimator_name << "\n";
   std::cout << "report: " << fs::absolute(report.out_dir).string() << "\n";
@@ -159,10 +168,58 @@ void add_replay(CLI::App& app, Action& action) {
   cmd->add_option("--estimator", opts->estimator, "full (ESKF + VO + satellite matching) or dr (IMU baseline)")
       ->transform(CLI::CheckedTransformer(std::map<std::string, replay::EstimatorKind>{
           {"full", replay::EstimatorKind::kFull}, {"dr", replay::EstimatorKind::kDeadReckoning}}));
-  cmd->callback([&action, dir, out, opts] {
-    action = [dir, out, opts] {
+  cmd->add_flag("--compare-naive", opts->compare_naive,
+                "also run the naive SIFT matcher on each keyframe (never fused) and compare hit rate, false fixes, time");
+  auto row_args = std::make_shared<std::vector<std::string>>();
+  cmd->add_option("--table-row", *row_args, "NAME FILE: append this flight's markdown summary row to FILE")
+      ->expected(2);
+  cmd->callback([&action, dir, out, opts, row_args] {
+    action = [dir, out, opts, row_args] {
       const fs::path out_dir = out->empty() ? fs::path(*dir) / "replay" : fs::path(*out);
-      print_report(replay::replay_dataset(*dir, out_dir, *opts));
+      const replay::ReplayReport report = replay::replay_dataset(*dir, out_dir, *opts);
+      print_report(report);
+      if (row_args->size() == 2) {
+        const fs::path table = (*row_args)[1];
+        const bool fresh = !fs::exists(table);
+        std::ofstream t(table, std::ios::app);
+        if (fresh) t << replay::table_header();
+        t << replay::table_row((*row_args)[0], report);
+        if (!t) throw std::runtime_error("cannot append to '" + table.string() + "'");
+      }
+      return 0;
+    };
+  });
+}
+
+void add_vo(CLI::App& app, Action& action) {
+  auto* cmd = app.add_subcommand("vo", "run visual odometry alone over a flight or photo folder and score its drift "
+                                       "against the flight's GPS/truth");
+  auto dir = std::make_shared<std::string>();
+  auto height = std::make_shared<double>(0.0);
+  cmd->add_option("dataset", *dir, "dataset folder (flight.yaml + frames.csv, or geotagged JPEGs)")
+      ->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--first-height-m", *height,
+                  "height above ground at the first frame (default: its altitude minus the ground elevation)")
+      ->check(CLI::Range(1.0, 5000.0));
+  cmd->callback([&action, dir, height] {
+    action = [dir, height] {
+      const dataset::Dataset ds = dataset::load_dataset(*dir);
+      replay::VoCheckOptions o;
+      if (*height > 0) o.first_height_agl_m = *height;
+      const auto r = replay::check_vo(ds, dataset::load_truth(*dir), o);
+      std::cout << "frames " << r.frames << ", VO valid " << r.valid << ", lost (bridged) " << r.lost << "\n"
+                << "VO ms/frame mean " << r.vo_ms_mean << ", max " << r.vo_ms_max << "\n"
+                << "path " << r.path_length_m << " m; after alignment: ATE rms " << r.ate_rms_m << " m, final error "
+                << r.final_error_m << " m = " << r.drift_percent << " % of distance; fitted scale " << r.fitted_scale
+                << ", rotation " << r.fitted_rotation_deg << " deg\n"
+                << (r.heading_chained ? std::string()
+                                      : "anchored at the first frame only: final error " +
+                                            std::to_string(r.anchored_final_error_m) + " m = " +
+                                            std::to_string(r.anchored_drift_percent) + " % of distance\n")
+                << "tracked segments " << r.segments << " (" << r.segment_length_m << " m): end error "
+                << r.segment_drift_percent << " % of distance, fitted scale " << r.segment_scale_min << " .. "
+                << r.segment_scale_max << "\n"
+                << "(" << r.note << ")\n";
       return 0;
     };
   });

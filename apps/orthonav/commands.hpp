@@ -15,6 +15,7 @@ void add_demo(CLI::App& app, Action& action);
 void add_simulate(CLI::App& app, Action& action);
 void add_replay(CLI::App& app, Action& action);
 void add_score(CLI::App& app, Action& action);
+void add_vo(CLI::App& app, Action& action);
 void add_match(CLI::App& app, Action& action);  // cmd_match.cpp
 void add_run(CLI::App& app, Action& action);      // cmd_link.cpp
 void add_mavlink(CLI::App& app, Action& action);  // cmd_link.cpp

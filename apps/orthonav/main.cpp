@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   orthonav::app::add_simulate(app, action);
   orthonav::app::add_replay(app, action);
   orthonav::app::add_score(app, action);
+  orthonav::app::add_vo(app, action);
   orthonav::app::add_match(app, action);
   orthonav::app::add_run(app, action);
   orthonav::app::add_mavlink(app, action);

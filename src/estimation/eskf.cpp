@@ -659,7 +659,18 @@ FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind 
   const bool geodetic = r.z(2) != 0.0;
   const Eigen::Vector2d z = geodetic ? to_ne(c, r.z(0), r.z(1)) : Eigen::Vector2d(r.z.head<2>());
   const double tau = r.t_s - c.t_s;
-  const Linearized<2> lin = position_ne_model(c.x, z, r.r, tau);
+  Linearized<2> lin = position_ne_model(c.x, z, r.r, tau);
+  const double floor_m = kind == AidKind::kSatellite ? config_.sat.floor_sigma_m : 0.0;
+  if (floor_m > 0.0) {
+    for (int i = 0; i < 2; ++i) {
+      const double prior_var = lin.h.row(i) * c.p * lin.h.row(i).transpose();
+      const double r_old = lin.r(i, i);
+      lin.r(i, i) = floor_noise(prior_var, r_old, floor_m);
+      // Keep the stated correlation between the axes (scaled with the deweighting).
+      lin.r(i, 1 - i) *= std::sqrt(lin.r(i, i) / r_old);
+      lin.r(1 - i, i) = lin.r(i, 1 - i);
+    }
+  }
   const AidSourceConfig& cfg = aid_config(kind);
   AidSourceStatus& s = c.aid[static_cast<int>(kind)];
   Eigen::Vector2d corr = Eigen::Vector2d::Zero();

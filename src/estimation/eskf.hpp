@@ -42,6 +42,10 @@ struct AltitudeAidConfig {
 struct PositionAidConfig {
   AidSourceConfig aid{true, 0.999, 30.0, 1};
   double min_sigma_m = 0.5;    // per axis; smaller stated covariances are raised to this
+  // Per axis. Fixes against one map share its georeference error and the matcher's slowly varying
+  // registration error, which do not average out: the fix is deweighted so the filter's position
+  // variance never drops below floor^2 (0 disables).
+  double floor_sigma_m = 0.0;
 };
 
 struct HintAidConfig {
@@ -80,7 +84,7 @@ struct EskfConfig {
   AttitudeAidConfig attitude;
   AltitudeAidConfig altitude;
   PositionAidConfig vo{{true, 0.999, 2.0, 2}, 0.02};
-  PositionAidConfig sat;
+  PositionAidConfig sat{{true, 0.999, 30.0, 1}, 0.5, 1.5};
   HintAidConfig hint;
   IntegrityConfig integrity;
   OutputConfig output;

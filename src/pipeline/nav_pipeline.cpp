@@ -115,6 +115,13 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
     a.position = fix.position;
     a.sigma_m = fix.ok ? std::sqrt(fix.cov_ne_m2.trace()) : 0.0;
     a.diag = fix.diag;
+    if (config_.shadow_matcher && !plan.searching) {
+      const vision::SatelliteFix shadow = config_.shadow_matcher->match(req, *map_);
+      a.shadow_run = true;
+      a.shadow_ok = shadow.ok;
+      a.shadow_position = shadow.position;
+      a.shadow_ms = shadow.diag.ms_total;
+    }
     attempts_.push_back(a);
     pending_.push_back({frame.t_s + config_.match_latency_s, plan.id, attempts_.size() - 1, std::move(fix)});
   }

@@ -31,6 +31,9 @@ struct PipelineConfig {
   vision::CpuMatcherOptions matcher;
   vision::KeyframePolicyOptions keyframes;
   vision::RelocOptions reloc;
+  // Optional yardstick: run this matcher too on every normal-mode keyframe (same request), record
+  // its result beside the real one and never fuse it (replay --compare-naive).
+  std::shared_ptr<vision::SatelliteMatcher> shadow_matcher;
 };
 
 struct PipelineStats {
@@ -64,6 +67,10 @@ struct MatchAttempt {
   geo::LatLon position;
   double sigma_m = 0.0;
   vision::MatchDiagnostics diag;
+  // The shadow matcher's answer to the same request (when configured and run).
+  bool shadow_run = false, shadow_ok = false;
+  geo::LatLon shadow_position;
+  double shadow_ms = 0.0;
 };
 
 class NavPipeline final : public estimation::Estimator {

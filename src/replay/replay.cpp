@@ -47,11 +47,12 @@ score::Estimate to_record(const estimation::NavEstimate& e) {
 }  // namespace
 
 std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& ds,
-                                                      std::shared_ptr<const maps::MapSource> map) {
+                                                      std::shared_ptr<const maps::MapSource> map, bool compare_naive) {
   if (kind == EstimatorKind::kDeadReckoning) return std::make_unique<estimation::DeadReckoningEstimator>();
   pipeline::PipelineConfig cfg;
   cfg.camera = ds.flight.camera;
   cfg.ground_elevation_m = ds.flight.ground_elevation_m;
+  if (compare_naive) cfg.shadow_matcher = std::make_shared<vision::NaiveSiftMatcher>();
   return std::make_unique<pipeline::NavPipeline>(cfg, std::move(map));
 }
 
@@ -93,6 +94,39 @@ FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dat
                   f.position.lon_deg, f.sigma_m, f.fused ? 1 : 0, err);
     out << line;
   }
+  // Same keyframes, same requests: ours against the naive baseline.
+  BaselineComparison b;
+  std::vector<double> ours_err, naive_err;
+  double ours_ms = 0, naive_ms = 0;
+  for (const auto& a : p.match_attempts()) {
+    if (!a.shadow_run) continue;
+    auto it = std::lower_bound(truth.begin(), truth.end(), a.t_frame_s - 1e-3,
+                               [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
+    if (it == truth.end() || std::abs(it->t_s - a.t_frame_s) > 1e-3) continue;
+    const geo::LatLon tr{it->position.lat_deg, it->position.lon_deg};
+    ++b.keyframes;
+    ours_ms += a.diag.ms_total;
+    naive_ms += a.shadow_ms;
+    if (a.ok) {
+      const double e = geo::distance_m(a.position, tr);
+      ++b.ours_fixes;
+      b.ours_false += e > kFalseFixM;
+      ours_err.push_back(e);
+    }
+    if (a.shadow_ok) {
+      const double e = geo::distance_m(a.shadow_position, tr);
+      ++b.naive_fixes;
+      b.naive_false += e > kFalseFixM;
+      naive_err.push_back(e);
+    }
+  }
+  if (b.keyframes > 0) {
+    b.ours_median_error_m = percentile(ours_err, 0.5);
+    b.naive_median_error_m = percentile(naive_err, 0.5);
+    b.ours_ms_mean = ours_ms / b.keyframes;
+    b.naive_ms_mean = naive_ms / b.keyframes;
+    s.baseline = b;
+  }
   s.median_error_m = percentile(errors, 0.5);
   s.p95_error_m = percentile(errors, 0.95);
   s.max_error_m = errors.empty() ? 0.0 : *std::max_element(errors.begin(), errors.end());
@@ -105,7 +139,8 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
                           const std::filesystem::path& csv) {
   std::ofstream out(csv);
   out << "t_s,region_offset_m,search_radius_m,prior_error_m,heading_offset_deg,ok,fused,reason,error_m,sigma_m,"
-         "peak,uniqueness,peak_to_sidelobe,inliers,patches,rotation_deg,scale,frame_structure,ms\n";
+         "peak,uniqueness,peak_to_sidelobe,inliers,patches,rotation_deg,scale,frame_structure,ms,"
+         "naive_ok,naive_error_m,naive_ms\n";
   for (const auto& a : p.match_attempts()) {
     auto it = std::lower_bound(truth.begin(), truth.end(), a.t_frame_s - 1e-3,
                                [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
@@ -114,12 +149,14 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
     const double prior_err = has_truth ? geo::distance_m(a.searched_around, tr) : -1.0;
     const double err = has_truth && a.ok ? geo::distance_m(a.position, tr) : -1.0;
     const auto& d = a.diag;
+    const double naive_err = has_truth && a.shadow_ok ? geo::distance_m(a.shadow_position, tr) : -1.0;
     char line[512];
     std::snprintf(line, sizeof line,
-                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f\n", a.t_frame_s,
-                  a.region_offset_m, d.search_radius_m, prior_err, a.heading_offset_deg, a.ok ? 1 : 0, a.fused ? 1 : 0,
-                  vision::to_string(a.reason), err, a.sigma_m, d.peak_score, d.uniqueness, d.peak_to_sidelobe,
-                  d.patches_inliers, d.patches_tried, d.rotation_deg, d.scale, d.frame_structure, d.ms_total);
+                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f,%d,%.3f,%.1f\n",
+                  a.t_frame_s, a.region_offset_m, d.search_radius_m, prior_err, a.heading_offset_deg, a.ok ? 1 : 0,
+                  a.fused ? 1 : 0, vision::to_string(a.reason), err, a.sigma_m, d.peak_score, d.uniqueness,
+                  d.peak_to_sidelobe, d.patches_inliers, d.patches_tried, d.rotation_deg, d.scale, d.frame_structure,
+                  d.ms_total, a.shadow_run ? (a.shadow_ok ? 1 : 0) : -1, naive_err, a.shadow_ms);
     out << line;
   }
 }
@@ -188,7 +225,7 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   } else if (options.estimator == EstimatorKind::kFull) {
     spdlog::warn("no map for this dataset (give --map): running IMU + visual odometry only");
   }
-  auto estimator = make_estimator(options.estimator, ds, map);
+  auto estimator = make_estimator(options.estimator, ds, map, options.compare_naive);
   spdlog::info("replay: {} frames, {} IMU samples, estimator: {}", ds.frames.size(), ds.imu.size(), estimator->name());
   RunResult run_result = run(ds, *estimator);
   auto* nav = dynamic_cast<pipeline::NavPipeline*>(estimator.get());
@@ -231,6 +268,25 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   }
   score::write_report(out_dir, report.score, background, options.title.empty() ? ds.flight.name : options.title);
   return report;
+}
+
+std::string table_header() {
+  return "| flight | frames | coverage | within 10/20/50 m | median | max | calib 1x/2x | fixes / tried (false) | "
+         "fix error median/max | RTF |\n|---|---|---|---|---|---|---|---|---|---|\n";
+}
+
+std::string table_row(const std::string& name, const ReplayReport& r) {
+  const auto& s = r.score;
+  char line[512];
+  if (!r.has_truth) return "| " + name + " | no truth |\n";
+  const FixSummary f = r.fixes.value_or(FixSummary{});
+  std::snprintf(line, sizeof line,
+                "| %s | %d | %.1f %% | %.1f / %.1f / %.1f %% | %.1f m | %.1f m | %.0f / %.0f %% | %d / %d (%d) | %.1f / %.1f m | "
+                "%.1fx |\n",
+                name.c_str(), s.frames, 100 * s.coverage, 100 * s.within_10m, 100 * s.within_20m, 100 * s.within_50m,
+                s.median_m, s.max_m, 100 * s.calib_1x, 100 * s.calib_2x, f.fixes, f.matches_tried, f.false_fixes,
+                f.median_error_m, f.max_error_m, s.realtime_factor);
+  return line;
 }
 
 }  // namespace orthonav::replay

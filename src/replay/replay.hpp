@@ -34,6 +34,16 @@ struct ReplayOptions {
   std::string map_override;   // --map; empty = the dataset's flight.yaml map
   std::string title;          // report title (attribution appended by callers)
   EstimatorKind estimator = EstimatorKind::kFull;
+  bool compare_naive = false; // also run the naive SIFT matcher on each normal keyframe (not fused)
+};
+
+// The naive baseline against the real matcher on the same keyframes (same requests).
+struct BaselineComparison {
+  int keyframes = 0;
+  int ours_fixes = 0, ours_false = 0;
+  int naive_fixes = 0, naive_false = 0;
+  double ours_median_error_m = 0.0, naive_median_error_m = 0.0;
+  double ours_ms_mean = 0.0, naive_ms_mean = 0.0;
 };
 
 // How the satellite fixes the pipeline produced compare with truth (issue figures: hit rate, false fixes).
@@ -45,6 +55,7 @@ struct FixSummary {
   int false_fused = 0;      // ... that the filter accepted anyway
   double median_error_m = 0.0, p95_error_m = 0.0, max_error_m = 0.0;
   int relocalization_requests = 0;
+  std::optional<BaselineComparison> baseline;
 };
 
 struct ReplayReport {
@@ -63,6 +74,11 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
 
 // The estimator for a dataset: the full pipeline (map may be null: VO + IMU only) or the baseline.
 std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& dataset,
-                                                      std::shared_ptr<const maps::MapSource> map);
+                                                      std::shared_ptr<const maps::MapSource> map,
+                                                      bool compare_naive = false);
+
+// One markdown table row of a report (scripts/vision_flights.sh collects them), and its header.
+std::string table_header();
+std::string table_row(const std::string& name, const ReplayReport& report);
 
 }  // namespace orthonav::replay

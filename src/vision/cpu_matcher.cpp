@@ -331,12 +331,13 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     return finish(reject(fix, NoFixReason::kGeometryRejected, "fix outside the search radius"));
 
   // Translation variance at the nadir from the similarity fit (lever arm from the patch centroid),
-  // inflated for unmodelled correlation between patches, plus quantisation and map georeference.
+  // inflated for unmodelled correlation between patches, plus registration and map georeference.
   const double sigma2_px = res2 / std::max(1, 2 * n - 4);
   const double lever = spread2 > 0 ? (p0f - centroid).squaredNorm() / spread2 : 1.0;
   const double var_fit_m2 = sigma2_px * (1.0 / n + lever) * gsd_f * gsd_f;
   const double att_m = req.height_agl_m * std::max(0.0, req.attitude_sigma_rad);
-  const double var = o.cov_inflation * var_fit_m2 + std::pow(0.3 * gsd_f, 2) + std::pow(o.map_georef_sigma_m, 2) +
+  const double var = o.cov_inflation * var_fit_m2 + std::pow(o.registration_sigma_px * gsd_f, 2) +
+                     std::pow(o.map_georef_sigma_m, 2) +
                      att_m * att_m;
   fix.cov_ne_m2 = Eigen::Matrix2d::Identity() * var;
   for (size_t i = 0; i < src.size(); ++i) {

@@ -43,8 +43,12 @@ struct CpuMatcherOptions {
   double max_scale_dev = 0.10;
   double min_spread_rel = 0.18;   // inlier RMS spread / footprint short side
 
-  // Covariance model: residual term x inflation + quantisation + map georeference error.
+  // Covariance model: residual term x inflation + registration + map georeference error.
   double cov_inflation = 2.0;
+  // Per-axis error of registering a seasonally changed frame on the map that the patch residuals do
+  // not show (peak localisation under changed appearance), in fine pixels. Measured on the
+  // simulator flights (docs/vision.md): fix errors 3.1 m per axis at 1.2 m fine pixels.
+  double registration_sigma_px = 1.0;
   double map_georef_sigma_m = 1.5;
 };
 

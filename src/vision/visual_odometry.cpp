@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <numbers>
 
 #include "vision/camera_geometry.hpp"
@@ -26,7 +27,36 @@ struct VisualOdometry::State {
   Eigen::Vector2d last_d_en = Eigen::Vector2d::Zero();
   double last_dt = 0.0;
   bool seen_frames = false;  // survives internal re-initialisation: later "first frames" are losses
+  cv::Mat coarse;            // small float copy for the phase-correlation start (see coarse_shift)
+  double coarse_scale = 1.0; // coarse / processing pixels
 };
+
+namespace {
+
+// A small, windowed float copy of the processing image for phase correlation.
+cv::Mat coarse_image(const cv::Mat& img, int max_width, double& scale) {
+  scale = std::min(1.0, double(max_width) / img.cols);
+  cv::Mat small, f;
+  if (scale < 1.0) cv::resize(img, small, cv::Size(), scale, scale, cv::INTER_AREA);
+  else small = img;
+  small.convertTo(f, CV_32F);
+  return f;
+}
+
+// Global image shift between two frames (processing pixels) by phase correlation: the LK start when
+// no motion is known yet (after a loss, or frames far apart), so displacements beyond LK's capture
+// range are still found. nullopt when the correlation has no clear peak.
+std::optional<cv::Point2f> coarse_shift(const cv::Mat& prev, const cv::Mat& cur, double scale, double min_response) {
+  if (prev.empty() || prev.size() != cur.size()) return std::nullopt;
+  cv::Mat window;
+  cv::createHanningWindow(window, cur.size(), CV_32F);
+  double response = 0.0;
+  const cv::Point2d d = cv::phaseCorrelate(prev, cur, window, &response);
+  if (!(response >= min_response) || !std::isfinite(d.x) || !std::isfinite(d.y)) return std::nullopt;
+  return cv::Point2f(float(d.x / scale), float(d.y / scale));
+}
+
+}  // namespace
 
 VisualOdometry::VisualOdometry(const dataset::CameraModel& camera, VoOptions options)
     : camera_(camera), o_(options), s_(std::make_shared<State>()) {}
@@ -139,6 +169,12 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
         if (!ok1[i]) continue;
         if (const auto q = proj.ground_en_to_pixel(g1[i] - d_pred)) p1[i] = to_proc(*q);
       }
+      if (!s_->have_motion && o_.coarse_width_px > 0) {
+        double cs = 1.0;
+        const cv::Mat cur = coarse_image(img, o_.coarse_width_px, cs);
+        if (const auto shift = coarse_shift(s_->coarse, cur, cs, o_.coarse_min_response))
+          for (size_t i = 0; i < p0.size(); ++i) p1[i] = p0[i] + *shift;
+      }
       std::vector<unsigned char> st, st_back;
       std::vector<float> err;
       const cv::TermCriteria crit(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
@@ -234,6 +270,7 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
     r.cell_coverage = coverage;
     r.keypoint_density = 1e4 * r.corners / double(img.total());
     s_->pyramid = std::move(pyr);
+    if (o_.coarse_width_px > 0) s_->coarse = coarse_image(img, o_.coarse_width_px, s_->coarse_scale);
     s_->size = img.size();
     s_->scale = scale;
     s_->attitude = frame.attitude;

@@ -20,6 +20,10 @@ struct VoOptions {
   int per_cell = 6;                 // strongest corners kept per grid cell
   double min_corner_response = 2e-4;  // absolute min-eigenvalue floor (8-bit scale): below it is noise
   double corner_quality = 0.01;     // relative to the frame's strongest corner
+  // Without a known motion (first pair, after a loss) LK starts from a phase-correlation shift of
+  // frames this wide (0 disables); below this peak response the correlation is not trusted.
+  int coarse_width_px = 256;
+  double coarse_min_response = 0.05;
   int lk_window_px = 21;
   int lk_levels = 3;
   double fb_max_px = 0.8;           // forward-backward disagreement allowed (processing pixels)

@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# The vision evaluation flights (issue #5): simulated flights over several real imagery sets, the
+# camera rendered from other imagery than the map wherever it exists, always with the simulator's
+# seasonal/photometric change, sharp turns and three cloud-covered spans each; every flight is
+# replayed by the full pipeline and scored against truth the estimator never sees.
+#
+#   scripts/vision_flights.sh [OUT_DIR] [FLIGHT ...]     (default OUT_DIR: build/vision-flights)
+#
+# COMPARE_NAIVE=1 also runs the naive SIFT baseline on every keyframe (slower).
+# Needs ../shared/data beside the repository. Prints one summary line per flight and writes
+# OUT_DIR/summary.md; each flight's dataset and report stay under OUT_DIR/<flight>/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+DATA=${ORTHONAV_SHARED_DIR:-$ROOT/../shared}/data
+OUT=${1:-build/vision-flights}
+shift || true
+BIN=$ROOT/build/bin/orthonav
+[ -x "$BIN" ] || bash scripts/build.sh
+[ -d "$DATA" ] || { echo "vision_flights: $DATA not found (the shared data folder beside the repository)" >&2; exit 2; }
+mkdir -p "$OUT"
+
+NAIP=$DATA/naip_nd_2009_2020_4dates/m_4709963_se_14_1
+FTAN20=$DATA/swissimage_ftan/full_0p20m/mosaic_0p20m.vrt
+FTAN41=$DATA/swissimage_ftan/half_0p41m/mosaic_0p41m.vrt
+LANDQ=$DATA/swissimage_landquart/full_0p41m/mosaic_0p41m.vrt
+BANEPA=$DATA/openaerialmap_banepa/half_0p26m/mosaic_0p26m.vrt
+
+# name | map | camera imagery | simulate options
+FLIGHTS=(
+  "ftan_0p20_on_0p41|$FTAN41|$FTAN20|--route $ROOT/data/demo_route.csv --seed 7 --duration-s 240 --altitude-m 400 --speed-mps 25 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 1650"
+  "landquart|$LANDQ|$LANDQ|--seed 11 --duration-s 240 --altitude-m 400 --speed-mps 25 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 525"
+  "banepa|$BANEPA|$BANEPA|--seed 5 --duration-s 240 --altitude-m 250 --speed-mps 18 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 1450"
+  "naip_2009_on_2020|${NAIP}_20200831.tif|${NAIP}_20090818.tif|--seed 21 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+  "naip_2012_on_2016|${NAIP}_20160816.tif|${NAIP}_20120731.tif|--seed 22 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+  "naip_2020_on_2012|${NAIP}_20120731.tif|${NAIP}_20200831.tif|--seed 23 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+  "naip_2016_on_2016|${NAIP}_20160816.tif|${NAIP}_20160816.tif|--seed 24 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+)
+
+wanted() {
+  [ $# -eq 0 ] && return 0
+  local f
+  for f in "${@:2}"; do [ "$f" = "$1" ] && return 0; done
+  return 1
+}
+
+SUMMARY=$OUT/summary.md
+rm -f "$SUMMARY"
+
+for spec in "${FLIGHTS[@]}"; do
+  IFS='|' read -r name map camera opts <<< "$spec"
+  if [ $# -gt 0 ] && ! wanted "$name" "$@"; then continue; fi
+  dir=$OUT/$name
+  rm -rf "$dir"
+  # shellcheck disable=SC2086
+  "$BIN" simulate --map "$map" --render-from "$camera" --out "$dir/dataset" --season 1 $opts > "$dir.sim.log" 2>&1 ||
+    { echo "$name: simulate failed (see $dir.sim.log)" >&2; exit 1; }
+  "$BIN" replay "$dir/dataset" --out "$dir/report" --table-row "$name" "$SUMMARY" ${COMPARE_NAIVE:+--compare-naive} \
+    > "$dir.replay.log" 2>&1 || { echo "$name: replay failed (see $dir.replay.log)" >&2; exit 1; }
+  echo "== $name"
+  grep -E "^(frames|error|satellite|stages|naive)" "$dir.replay.log" | sed 's/^/   /'
+done
+echo
+cat "$SUMMARY"
