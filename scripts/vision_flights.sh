@@ -30,7 +30,7 @@ BANEPA=$DATA/openaerialmap_banepa/half_0p26m/mosaic_0p26m.vrt
 FLIGHTS=(
   "ftan_0p20_on_0p41|$FTAN41|$FTAN20|--route $ROOT/data/demo_route.csv --seed 7 --duration-s 240 --altitude-m 400 --speed-mps 25 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 1650"
   "landquart|$LANDQ|$LANDQ|--seed 11 --duration-s 240 --altitude-m 400 --speed-mps 25 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 525"
-  "banepa|$BANEPA|$BANEPA|--seed 5 --duration-s 240 --altitude-m 250 --speed-mps 18 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 1450"
+  "banepa|$BANEPA|$BANEPA|--route $ROOT/scripts/flights/banepa_route.csv --seed 5 --duration-s 240 --altitude-m 250 --speed-mps 18 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 1450"
   "naip_2009_on_2020|${NAIP}_20200831.tif|${NAIP}_20090818.tif|--seed 21 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
   "naip_2012_on_2016|${NAIP}_20160816.tif|${NAIP}_20120731.tif|--seed 22 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
   "naip_2020_on_2012|${NAIP}_20120731.tif|${NAIP}_20200831.tif|--seed 23 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
@@ -44,6 +44,7 @@ wanted() {
   return 1
 }
 
+FAILED=""
 SUMMARY=$OUT/summary.md
 rm -f "$SUMMARY"
 
@@ -54,11 +55,12 @@ for spec in "${FLIGHTS[@]}"; do
   rm -rf "$dir"
   # shellcheck disable=SC2086
   "$BIN" simulate --map "$map" --render-from "$camera" --out "$dir/dataset" --season 1 $opts > "$dir.sim.log" 2>&1 ||
-    { echo "$name: simulate failed (see $dir.sim.log)" >&2; exit 1; }
+    { echo "$name: simulate failed (see $dir.sim.log)" >&2; FAILED="$FAILED $name"; continue; }
   "$BIN" replay "$dir/dataset" --out "$dir/report" --table-row "$name" "$SUMMARY" ${COMPARE_NAIVE:+--compare-naive} \
-    > "$dir.replay.log" 2>&1 || { echo "$name: replay failed (see $dir.replay.log)" >&2; exit 1; }
+    > "$dir.replay.log" 2>&1 || { echo "$name: replay failed (see $dir.replay.log)" >&2; FAILED="$FAILED $name"; continue; }
   echo "== $name"
-  grep -E "^(frames|error|satellite|stages|naive)" "$dir.replay.log" | sed 's/^/   /'
+  grep -E "^(frames|error|satellite|stages|naive|re-loc)" "$dir.replay.log" | sed 's/^/   /'
 done
 echo
 cat "$SUMMARY"
+[ -z "$FAILED" ] || { echo "failed:$FAILED" >&2; exit 1; }

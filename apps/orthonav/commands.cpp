@@ -58,6 +58,8 @@ void print_report(const replay::ReplayReport& report) {
               << " fused), false fixes (>30 m) " << f.false_fixes << " (" << f.false_fused
               << " fused), fix error median " << f.median_error_m << " m, p95 " << f.p95_error_m << " m, max "
               << f.max_error_m << " m; re-localization requests " << f.relocalization_requests << "\n";
+    std::cout << "re-localization searches " << f.searches << ", re-anchored " << f.reanchored << ", time to re-anchor median "
+              << f.reanchor_median_s << " s, max " << f.reanchor_max_s << " s (searches.csv)\n";
     if (f.baseline) {
       const auto& b = *f.baseline;
       std::cout << "naive baseline on the same " << b.keyframes << " keyframes: ours " << b.ours_fixes << " fixes ("

@@ -84,7 +84,9 @@ struct EskfConfig {
   AttitudeAidConfig attitude;
   AltitudeAidConfig altitude;
   PositionAidConfig vo{{true, 0.999, 2.0, 2}, 0.02};
-  PositionAidConfig sat{{true, 0.999, 30.0, 1}, 0.5, 1.5};
+  // Floor 2 m per axis: on the simulator flights of scripts/vision_flights.sh it brings the reported
+  // accuracy to 61 % (1x) / 97 % (2x) of frames, the DRMS expectation being 63 / 98 % (docs/estimation.md).
+  PositionAidConfig sat{{true, 0.999, 30.0, 1}, 0.5, 2.0};
   HintAidConfig hint;
   IntegrityConfig integrity;
   OutputConfig output;

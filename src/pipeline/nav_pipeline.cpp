@@ -146,6 +146,9 @@ void NavPipeline::deliver_due_fixes(double t_s) {
   }
   for (const auto& e : reloc_.take_events()) {
     if (e.kind == vision::RelocEvent::Kind::kRelocalizationRequest) ++stats_.relocalization_requests;
+    if (e.kind == vision::RelocEvent::Kind::kSearchStarted) searches_.push_back({e.t_s, std::nan(""), e.text});
+    if (e.kind == vision::RelocEvent::Kind::kReanchored && !searches_.empty() && std::isnan(searches_.back().reanchored_s))
+      searches_.back().reanchored_s = e.t_s;
     events_.push_back(std::string(vision::to_string(e.kind)) + ": " + e.text);
   }
 }

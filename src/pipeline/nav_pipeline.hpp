@@ -6,6 +6,7 @@
 #pragma once
 
 #include <deque>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -45,6 +46,14 @@ struct PipelineStats {
   long relocalization_requests = 0;
   double vo_ms_total = 0.0, vo_ms_max = 0.0;
   double match_ms_total = 0.0, match_ms_max = 0.0;
+};
+
+// One re-localization search: when it started (VO loss, rejected streak, hint) and when a fix
+// re-anchored the filter (NaN while still searching).
+struct SearchSpan {
+  double started_s = 0.0;
+  double reanchored_s = std::numeric_limits<double>::quiet_NaN();
+  std::string why;
 };
 
 // A fix the matcher produced, kept for scoring its own error afterwards.
@@ -92,6 +101,7 @@ class NavPipeline final : public estimation::Estimator {
   const PipelineStats& stats() const { return stats_; }
   const std::vector<FixRecord>& fixes() const { return fixes_; }
   const std::vector<MatchAttempt>& match_attempts() const { return attempts_; }
+  const std::vector<SearchSpan>& searches() const { return searches_; }
   // Human-readable events (re-localization requests, re-anchoring, rejected fixes) since last call.
   std::vector<std::string> take_events();
 
@@ -117,6 +127,7 @@ class NavPipeline final : public estimation::Estimator {
   std::deque<PendingFix> pending_;
   std::vector<FixRecord> fixes_;
   std::vector<MatchAttempt> attempts_;
+  std::vector<SearchSpan> searches_;
   std::vector<std::string> events_;
   PipelineStats stats_;
   std::int64_t frame_index_ = 0;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <map>
@@ -93,6 +94,26 @@ FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dat
     std::snprintf(line, sizeof line, "%.6f,%.9f,%.9f,%.3f,%d,%.3f\n", f.t_frame_s, f.position.lat_deg,
                   f.position.lon_deg, f.sigma_m, f.fused ? 1 : 0, err);
     out << line;
+  }
+  // Re-localization searches and how long each took to re-anchor (searches.csv).
+  {
+    std::ofstream sc(csv.parent_path() / "searches.csv");
+    sc << "started_s,reanchored_s,duration_s,why\n";
+    std::vector<double> durations;
+    for (const auto& sp : p.searches()) {
+      ++s.searches;
+      const bool done = std::isfinite(sp.reanchored_s);
+      if (done) {
+        ++s.reanchored;
+        durations.push_back(sp.reanchored_s - sp.started_s);
+      }
+      char line[256];
+      std::snprintf(line, sizeof line, "%.3f,%.3f,%.3f,\"%s\"\n", sp.started_s, done ? sp.reanchored_s : -1.0,
+                    done ? sp.reanchored_s - sp.started_s : -1.0, sp.why.c_str());
+      sc << line;
+    }
+    s.reanchor_median_s = percentile(durations, 0.5);
+    s.reanchor_max_s = durations.empty() ? 0.0 : *std::max_element(durations.begin(), durations.end());
   }
   // Same keyframes, same requests: ours against the naive baseline.
   BaselineComparison b;

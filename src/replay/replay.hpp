@@ -55,6 +55,8 @@ struct FixSummary {
   int false_fused = 0;      // ... that the filter accepted anyway
   double median_error_m = 0.0, p95_error_m = 0.0, max_error_m = 0.0;
   int relocalization_requests = 0;
+  int searches = 0, reanchored = 0;            // re-localization searches, and those that ended in a fix
+  double reanchor_median_s = 0.0, reanchor_max_s = 0.0;  // search start -> re-anchoring fix delivered
   std::optional<BaselineComparison> baseline;
 };
 
