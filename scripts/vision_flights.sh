@@ -31,10 +31,10 @@ FLIGHTS=(
   "ftan_0p20_on_0p41|$FTAN41|$FTAN20|--route $ROOT/data/demo_route.csv --seed 7 --duration-s 240 --altitude-m 400 --speed-mps 25 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 1650"
   "landquart|$LANDQ|$LANDQ|--seed 11 --duration-s 240 --altitude-m 400 --speed-mps 25 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 525"
   "banepa|$BANEPA|$BANEPA|--route $ROOT/scripts/flights/banepa_route.csv --seed 5 --duration-s 240 --altitude-m 250 --speed-mps 18 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 1450"
-  "naip_2009_on_2020|${NAIP}_20200831.tif|${NAIP}_20090818.tif|--seed 21 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
-  "naip_2012_on_2016|${NAIP}_20160816.tif|${NAIP}_20120731.tif|--seed 22 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
-  "naip_2020_on_2012|${NAIP}_20120731.tif|${NAIP}_20200831.tif|--seed 23 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
-  "naip_2016_on_2016|${NAIP}_20160816.tif|${NAIP}_20160816.tif|--seed 24 --duration-s 240 --altitude-m 1000 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+  "naip_2009_on_2020|${NAIP}_20200831.tif|${NAIP}_20090818.tif|--route $ROOT/scripts/flights/naip_route.csv --seed 21 --duration-s 240 --altitude-m 800 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+  "naip_2012_on_2016|${NAIP}_20160816.tif|${NAIP}_20120731.tif|--route $ROOT/scripts/flights/naip_route.csv --seed 22 --duration-s 240 --altitude-m 800 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+  "naip_2020_on_2012|${NAIP}_20120731.tif|${NAIP}_20200831.tif|--route $ROOT/scripts/flights/naip_route.csv --seed 23 --duration-s 240 --altitude-m 800 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
+  "naip_2016_on_2016|${NAIP}_20160816.tif|${NAIP}_20160816.tif|--route $ROOT/scripts/flights/naip_route.csv --seed 24 --duration-s 240 --altitude-m 800 --speed-mps 30 --blank 60:70 --blank 120:132 --blank 180:190 --ground-elevation-m 450"
 )
 
 wanted() {

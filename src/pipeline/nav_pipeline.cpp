@@ -21,7 +21,13 @@ NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapS
       vo_(config_.camera, config_.vo),
       matcher_(config_.matcher),
       keyframes_(config_.keyframes),
-      reloc_(config_.reloc, map_.get()) {}
+      reloc_(config_.reloc, map_.get()),
+      heading_(config_.heading) {}
+
+geo::EulerRad NavPipeline::corrected_attitude() const {
+  const double off = config_.correct_heading ? heading_.offset_rad() : 0.0;
+  return {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad - off};
+}
 
 std::string NavPipeline::name() const {
   return map_ ? "eskf + visual odometry + satellite matching (" + matcher_.name() + ")" : "eskf + visual odometry";
@@ -60,7 +66,9 @@ void NavPipeline::on_frame(const estimation::FrameInput& frame) {
     vision::VoFrame vf;
     vf.t_s = frame.t_s;
     vf.image = frame.image;
-    vf.attitude = {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad};
+    vf.attitude = corrected_attitude();
+    if (config_.correct_heading)
+      vf.heading_sigma_rad = std::hypot(heading_.sigma_rad(frame.t_s), config_.heading.white_sigma_rad);
     vf.height_agl_m = altitude_->alt_m - config_.ground_elevation_m;
     const vision::VoResult vo = vo_.process(vf);
     stats_.vo_ms_total += vo.ms;
@@ -96,7 +104,7 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
     req.t_frame_s = frame.t_s;
     req.image = frame.image;
     req.camera = config_.camera;
-    req.attitude = {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad};
+    req.attitude = corrected_attitude();
     req.height_agl_m = altitude_->alt_m - config_.ground_elevation_m;
     req.attitude_sigma_rad = config_.attitude_sigma_rad;
     req.predicted = region.center;
@@ -110,6 +118,8 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
     a.t_frame_s = frame.t_s;
     a.searched_around = region.center;
     a.region_offset_m = region.offset_m;
+    const double heading_off = config_.correct_heading ? heading_.offset_rad() : 0.0;
+    a.heading_offset_deg = heading_off * 180.0 / 3.14159265358979323846;
     a.ok = fix.ok;
     a.reason = fix.reason;
     a.position = fix.position;
@@ -123,7 +133,7 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
       a.shadow_ms = shadow.diag.ms_total;
     }
     attempts_.push_back(a);
-    pending_.push_back({frame.t_s + config_.match_latency_s, plan.id, attempts_.size() - 1, std::move(fix)});
+    pending_.push_back({frame.t_s + config_.match_latency_s, plan.id, attempts_.size() - 1, heading_off, std::move(fix)});
   }
   if (plan.regions.empty()) reloc_.on_result(plan.id, false, frame.t_s);
 }
@@ -139,6 +149,12 @@ void NavPipeline::deliver_due_fixes(double t_s) {
       fused = accepted(outcome);
       fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
       attempts_[p.attempt].fused = fused;
+      // A fused fix measured the autopilot's yaw error: the request carried the correction, the
+      // matcher found the rotation left (map vs frame, the negative of the remaining yaw error).
+      if (fused && config_.correct_heading &&
+          heading_.update(p.fix.t_frame_s, p.heading_offset_rad - p.fix.diag.rotation_deg * 3.14159265358979323846 / 180.0,
+                          config_.matcher_yaw_sigma_rad))
+        ++stats_.heading_updates;
       if (!fused) events_.push_back("fix at t=" + std::to_string(p.fix.t_frame_s) + " rejected: " + to_string(outcome));
       fixes_.push_back({p.fix.t_frame_s, p.fix.position, std::sqrt(p.fix.cov_ne_m2.trace()), fused});
     }

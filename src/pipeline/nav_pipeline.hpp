@@ -14,6 +14,7 @@
 
 #include "dataset/dataset.hpp"
 #include "estimation/eskf_estimator.hpp"
+#include "estimation/heading_offset.hpp"
 #include "maps/map_source.hpp"
 #include "vision/cpu_matcher.hpp"
 #include "vision/keyframe_policy.hpp"
@@ -32,6 +33,11 @@ struct PipelineConfig {
   vision::CpuMatcherOptions matcher;
   vision::KeyframePolicyOptions keyframes;
   vision::RelocOptions reloc;
+  // The autopilot heading offset, estimated from the matcher's measured yaw error of fused fixes and
+  // removed from the yaw given to VO and the matcher (false: autopilot yaw as reported).
+  bool correct_heading = true;
+  estimation::HeadingOffsetConfig heading;
+  double matcher_yaw_sigma_rad = 0.0044;  // 0.25 deg: measured spread of the matcher's yaw error
   // Optional yardstick: run this matcher too on every normal-mode keyframe (same request), record
   // its result beside the real one and never fuse it (replay --compare-naive).
   std::shared_ptr<vision::SatelliteMatcher> shadow_matcher;
@@ -44,6 +50,7 @@ struct PipelineStats {
   long keyframes = 0, matches_tried = 0, matches_ok = 0;
   long fixes_fused = 0, fixes_rejected = 0;
   long relocalization_requests = 0;
+  long heading_updates = 0;
   double vo_ms_total = 0.0, vo_ms_max = 0.0;
   double match_ms_total = 0.0, match_ms_max = 0.0;
 };
@@ -110,10 +117,13 @@ class NavPipeline final : public estimation::Estimator {
     double deliver_at_s;
     std::uint64_t keyframe_id;
     std::size_t attempt;  // index into attempts_
+    double heading_offset_rad;  // the correction the request's yaw carried
     vision::SatelliteFix fix;
   };
   void deliver_due_fixes(double t_s);
   void maybe_match(const estimation::FrameInput& frame, bool vo_lost);
+  // The autopilot attitude with the estimated heading offset removed.
+  geo::EulerRad corrected_attitude() const;
 
   PipelineConfig config_;
   std::shared_ptr<const maps::MapSource> map_;
@@ -122,6 +132,7 @@ class NavPipeline final : public estimation::Estimator {
   vision::CpuSatelliteMatcher matcher_;
   vision::KeyframePolicy keyframes_;
   vision::Relocalizer reloc_;
+  estimation::HeadingOffsetEstimator heading_;
   std::optional<estimation::AttitudeInput> attitude_;
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;

@@ -243,7 +243,8 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
             Eigen::Matrix2d cov_en = Eigen::Matrix2d::Identity() * (var_fit + 2 * att * att + std::pow(0.2 * gsd_proc, 2));
             cov_en += std::pow(o_.height_sigma_rel, 2) * t_en * t_en.transpose();
             const Eigen::Vector2d across(-t_en.y(), t_en.x());
-            cov_en += std::pow(o_.heading_sigma_rad, 2) * across * across.transpose();
+            const double heading_sigma = frame.heading_sigma_rad >= 0 ? frame.heading_sigma_rad : o_.heading_sigma_rad;
+            cov_en += heading_sigma * heading_sigma * across * across.transpose();
             r.displacement_ne_m = {t_en.y(), t_en.x()};
             r.cov_ne_m2 << cov_en(1, 1), cov_en(1, 0), cov_en(0, 1), cov_en(0, 0);
             r.valid = true;

@@ -48,6 +48,9 @@ struct VoFrame {
   cv::Mat image;  // as captured (grey or BGR), distorted
   geo::EulerRad attitude;
   double height_agl_m = 0.0;
+  // 1-sigma error of attitude.yaw for this frame when the caller knows it (a corrected heading);
+  // < 0: VoOptions::heading_sigma_rad.
+  double heading_sigma_rad = -1.0;
 };
 
 struct VoResult {
