@@ -6,7 +6,8 @@
 #
 #   scripts/vision_flights.sh [OUT_DIR] [FLIGHT ...]     (default OUT_DIR: build/vision-flights)
 #
-# COMPARE_NAIVE=1 also runs the naive SIFT baseline on every keyframe (slower).
+# SEASON=S sets the simulated seasonal change (default 1: as strong as a different year and season;
+# the NAIP pairs already differ by years). COMPARE_NAIVE=1 also runs the naive SIFT baseline on every keyframe (slower).
 # Needs ../shared/data beside the repository. Prints one summary line per flight and writes
 # OUT_DIR/summary.md; each flight's dataset and report stay under OUT_DIR/<flight>/.
 set -euo pipefail
@@ -54,7 +55,7 @@ for spec in "${FLIGHTS[@]}"; do
   dir=$OUT/$name
   rm -rf "$dir"
   # shellcheck disable=SC2086
-  "$BIN" simulate --map "$map" --render-from "$camera" --out "$dir/dataset" --season 1 $opts > "$dir.sim.log" 2>&1 ||
+  "$BIN" simulate --map "$map" --render-from "$camera" --out "$dir/dataset" --season "${SEASON:-1}" $opts > "$dir.sim.log" 2>&1 ||
     { echo "$name: simulate failed (see $dir.sim.log)" >&2; FAILED="$FAILED $name"; continue; }
   "$BIN" replay "$dir/dataset" --out "$dir/report" --table-row "$name" "$SUMMARY" ${COMPARE_NAIVE:+--compare-naive} \
     > "$dir.replay.log" 2>&1 || { echo "$name: replay failed (see $dir.replay.log)" >&2; FAILED="$FAILED $name"; continue; }

@@ -166,6 +166,8 @@ void add_replay(CLI::App& app, Action& action) {
   cmd->add_option("dataset", *dir, "dataset folder (flight.yaml + frames.csv, or geotagged JPEGs)")
       ->required()->check(CLI::ExistingDirectory);
   cmd->add_option("--map", opts->map_override, "map to match against instead of the dataset's")->check(CLI::ExistingFile);
+  cmd->add_option("--dem", opts->dem_override, "terrain heights (GeoTIFF/VRT, metres, same reference as the altitudes) "
+                                               "instead of the dataset's dem or flat ground")->check(CLI::ExistingFile);
   cmd->add_option("--out", *out, "where to write estimates and the report (default: <dataset>/replay)");
   cmd->add_option("--estimator", opts->estimator, "full (ESKF + VO + satellite matching) or dr (IMU baseline)")
       ->transform(CLI::CheckedTransformer(std::map<std::string, replay::EstimatorKind>{

@@ -60,6 +60,12 @@ cv::Mat Dataset::load_image(const FrameRecord& frame) const {
   return image;
 }
 
+fs::path Dataset::dem_path() const {
+  if (flight.dem.empty()) return {};
+  const fs::path dem(flight.dem);
+  return dem.is_absolute() ? dem : dir / dem;
+}
+
 fs::path Dataset::map_path() const {
   if (flight.map.empty()) return {};
   const fs::path map(flight.map);

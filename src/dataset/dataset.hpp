@@ -50,6 +50,7 @@ struct FlightInfo {
   std::string name;
   CameraModel camera;
   std::string map;                     // imagery to match against; relative paths are relative to the dataset
+  std::string dem;                     // optional terrain heights (GeoTIFF/VRT), same reference as alt_m
   geo::LatLonAlt initial_fix;          // as the autopilot gives it at start (last GPS), alt above ellipsoid
   double initial_fix_sigma_m = 5.0;    // 1-sigma horizontal accuracy of that fix
   Eigen::Vector3d initial_v_ned_mps = Eigen::Vector3d::Zero();
@@ -89,6 +90,7 @@ struct Dataset {
   // Decodes one frame; throws DatasetError naming the image when it is missing or corrupt.
   cv::Mat load_image(const FrameRecord& frame) const;
   std::filesystem::path map_path() const;  // flight.map resolved against dir
+  std::filesystem::path dem_path() const;  // flight.dem resolved against dir (empty: none)
 };
 
 // Loads flight.yaml, frames.csv and imu.csv (if present). Never reads truth.csv.

@@ -175,11 +175,12 @@ FlightInfo read_flight_yaml(const fs::path& file) {
   const YAML::Node root = load_yaml(file);
   in.check_mapping(
       root, "",
-      {"name", "camera", "map", "initial_fix", "initial_v_ned_mps", "ground_elevation_m", "frame_rate_hz", "notes"});
+      {"name", "camera", "map", "dem", "initial_fix", "initial_v_ned_mps", "ground_elevation_m", "frame_rate_hz", "notes"});
   FlightInfo flight;
   flight.name = root["name"] ? in.text(root["name"], "name") : file.parent_path().filename().string();
   flight.camera = read_camera(in, in.required(root, "", "camera"));
   if (root["map"]) flight.map = in.text(root["map"], "map");
+  if (root["dem"]) flight.dem = in.text(root["dem"], "dem");
   read_initial_fix(in, in.required(root, "", "initial_fix"), flight);
   if (const YAML::Node v = root["initial_v_ned_mps"]; v && !v.IsNull()) {
     const std::vector<double> v_ned = in.numbers(v, "initial_v_ned_mps [vn, ve, vd]", 3);
@@ -209,6 +210,7 @@ void write_flight_yaml(const fs::path& file, const FlightInfo& flight) {
   yaml += "  distortion: " + list(file, "camera.distortion", c.distortion) + "\n";
   yaml += "  q_cam_to_body: " + list(file, "camera.q_cam_to_body", std::array{q.w(), q.x(), q.y(), q.z()}) + "\n";
   yaml += "map: " + quoted(flight.map) + "\n";
+  if (!flight.dem.empty()) yaml += "dem: " + quoted(flight.dem) + "\n";
   yaml += "initial_fix:\n";
   yaml += "  lat_deg: " + number_text(file, "initial_fix.lat_deg", flight.initial_fix.lat_deg) + "\n";
   yaml += "  lon_deg: " + number_text(file, "initial_fix.lon_deg", flight.initial_fix.lon_deg) + "\n";

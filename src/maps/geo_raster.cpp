@@ -1,7 +1,6 @@
 #include "maps/geo_raster.hpp"
 
-#include <gdal_priv.h>
-#include <ogr_spatialref.h>
+#include "maps/gdal_support.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -11,79 +10,20 @@
 
 namespace orthonav::maps {
 
-// OGR transformations are not thread-safe: one mutex guards both directions.
-struct GeoRaster::Transforms {
-  OGRSpatialReference wgs84;
-  OGRSpatialReference crs;
-  std::unique_ptr<OGRCoordinateTransformation> to_crs;
-  std::unique_ptr<OGRCoordinateTransformation> to_wgs84;
-  std::mutex mutex;
-};
-
-namespace {
-
-struct DatasetCloser {
-  void operator()(GDALDataset* d) const { GDALClose(d); }
-};
-
-void ensure_gdal_registered() {
-  static std::once_flag once;
-  std::call_once(once, [] {
-    GDALAllRegister();
-    CPLSetErrorHandler(CPLQuietErrorHandler);  // errors are reported through MapError instead
-  });
-}
-
-}  // namespace
-
 GeoRaster GeoRaster::open(const std::string& path, const RasterOpenOptions& options) {
-  ensure_gdal_registered();
-  std::unique_ptr<GDALDataset, DatasetCloser> ds(static_cast<GDALDataset*>(GDALOpen(path.c_str(), GA_ReadOnly)));
-  if (!ds) {
-    throw MapError("map '" + path + "': GDAL cannot open it (" + CPLGetLastErrorMsg() +
-                   "); give a GeoTIFF, a VRT or an image with a world file");
-  }
+  const detail::DatasetPtr ds = detail::open_dataset(path, "map");
   const int bands = ds->GetRasterCount();
-  if (bands < 1) throw MapError("map '" + path + "': the file has no raster bands");
   const int width = ds->GetRasterXSize();
   const int height = ds->GetRasterYSize();
 
   GeoRaster r;
   r.path_ = path;
-  std::array<double, 6> gt{};
-  if (ds->GetGeoTransform(gt.data()) != CE_None) {
-    throw MapError("map '" + path + "': no georeference (no GeoTIFF tags and no world file beside it)");
-  }
-  if (gt[2] != 0.0 || gt[4] != 0.0) {
-    // Rotated geotransforms are legal but rare; supporting them needs a general affine below.
-  }
-
-  auto t = std::make_shared<Transforms>();
-  t->wgs84.SetWellKnownGeogCS("WGS84");
-  t->wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-  const OGRSpatialReference* srs = ds->GetSpatialRef();
-  if (srs && !srs->IsEmpty()) {
-    t->crs = *srs;
-  } else if (!options.crs_if_missing.empty()) {
-    if (t->crs.SetFromUserInput(options.crs_if_missing.c_str()) != OGRERR_NONE) {
-      throw MapError("map '" + path + "': cannot understand CRS '" + options.crs_if_missing + "'");
-    }
-  } else {
-    throw MapError("map '" + path + "': the file has no coordinate reference system; add a .prj beside it or pass the CRS (e.g. EPSG:2056)");
-  }
-  t->crs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-  t->to_crs.reset(OGRCreateCoordinateTransformation(&t->wgs84, &t->crs));
-  t->to_wgs84.reset(OGRCreateCoordinateTransformation(&t->crs, &t->wgs84));
-  if (!t->to_crs || !t->to_wgs84) throw MapError("map '" + path + "': no transformation between its CRS and WGS84");
+  const std::array<double, 6> gt = detail::geotransform_of(*ds, path, "map");
+  auto t = detail::transforms_of(*ds, path, "map", options.crs_if_missing);
   r.transforms_ = t;
 
   // Native ground resolution at the centre, measured geodesically across one pixel.
-  auto corner_latlon = [&](double col, double row) {
-    double x = gt[0] + col * gt[1] + row * gt[2];
-    double y = gt[3] + col * gt[4] + row * gt[5];
-    t->to_wgs84->Transform(1, &x, &y);
-    return geo::LatLon{y, x};
-  };
+  auto corner_latlon = [&](double col, double row) { return detail::pixel_to_latlon(gt, *t, col, row); };
   const geo::LatLon c0 = corner_latlon(width / 2.0, height / 2.0);
   const geo::LatLon c1 = corner_latlon(width / 2.0 + 1.0, height / 2.0);
   const geo::LatLon c2 = corner_latlon(width / 2.0, height / 2.0 + 1.0);
@@ -134,20 +74,7 @@ GeoRaster GeoRaster::open(const std::string& path, const RasterOpenOptions& opti
   }
   r.valid_ = mask > 0;
 
-  // Bounds from the raster edges (sampled, so projected grids give their true lat/lon extent).
-  GeoBounds b{90, -90, 180, -180};
-  const int steps = 16;
-  for (int i = 0; i <= steps; ++i) {
-    for (int j = 0; j <= steps; ++j) {
-      if (i != 0 && i != steps && j != 0 && j != steps) continue;
-      const geo::LatLon p = corner_latlon(width * i / double(steps), height * j / double(steps));
-      b.min_lat_deg = std::min(b.min_lat_deg, p.lat_deg);
-      b.max_lat_deg = std::max(b.max_lat_deg, p.lat_deg);
-      b.min_lon_deg = std::min(b.min_lon_deg, p.lon_deg);
-      b.max_lon_deg = std::max(b.max_lon_deg, p.lon_deg);
-    }
-  }
-  r.bounds_ = b;
+  r.bounds_ = detail::raster_bounds(gt, *t, width, height);
   return r;
 }
 

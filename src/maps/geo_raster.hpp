@@ -12,6 +12,10 @@
 
 namespace orthonav::maps {
 
+namespace detail {
+struct CrsTransforms;
+}
+
 struct RasterOpenOptions {
   // Read at about this ground resolution (area-averaged) instead of the native one; 0 = native.
   double target_gsd_m = 0.0;
@@ -47,7 +51,6 @@ class GeoRaster final : public MapSource {
   MapWindow window(const WindowRequest& request) const override;
 
  private:
-  struct Transforms;
   GeoRaster() = default;
 
   std::string path_;
@@ -55,7 +58,7 @@ class GeoRaster final : public MapSource {
   cv::Mat valid_;
   std::array<double, 6> geotransform_{};  // GDAL convention, scaled to the image actually held
   std::array<double, 6> inv_geotransform_{};
-  std::shared_ptr<Transforms> transforms_;
+  std::shared_ptr<detail::CrsTransforms> transforms_;
   GeoBounds bounds_;
   double gsd_m_ = 0.0;
 };

@@ -24,6 +24,15 @@ NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapS
       reloc_(config_.reloc, map_.get()),
       heading_(config_.heading) {}
 
+double NavPipeline::height_agl_m(const geo::LatLon& where) {
+  double ground_m = config_.ground_elevation_m;
+  if (config_.dem) {
+    if (const auto h = config_.dem->elevation_m(where)) ground_m = *h;
+    else ++stats_.dem_misses;
+  }
+  return altitude_->alt_m - ground_m;
+}
+
 geo::EulerRad NavPipeline::corrected_attitude() const {
   const double off = config_.correct_heading ? heading_.offset_rad() : 0.0;
   return {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad - off};
@@ -69,7 +78,8 @@ void NavPipeline::on_frame(const estimation::FrameInput& frame) {
     vf.attitude = corrected_attitude();
     if (config_.correct_heading)
       vf.heading_sigma_rad = std::hypot(heading_.sigma_rad(frame.t_s), config_.heading.white_sigma_rad);
-    vf.height_agl_m = altitude_->alt_m - config_.ground_elevation_m;
+    const auto p = filter_.estimate_at(frame.t_s).position;
+    vf.height_agl_m = height_agl_m({p.lat_deg, p.lon_deg});
     const vision::VoResult vo = vo_.process(vf);
     stats_.vo_ms_total += vo.ms;
     stats_.vo_ms_max = std::max(stats_.vo_ms_max, vo.ms);
@@ -105,7 +115,7 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
     req.image = frame.image;
     req.camera = config_.camera;
     req.attitude = corrected_attitude();
-    req.height_agl_m = altitude_->alt_m - config_.ground_elevation_m;
+    req.height_agl_m = height_agl_m(region.center);  // the terrain under this hypothesis
     req.attitude_sigma_rad = config_.attitude_sigma_rad;
     req.predicted = region.center;
     req.predicted_cov_ne_m2 = cov_ne;

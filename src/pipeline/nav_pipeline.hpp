@@ -15,6 +15,7 @@
 #include "dataset/dataset.hpp"
 #include "estimation/eskf_estimator.hpp"
 #include "estimation/heading_offset.hpp"
+#include "maps/dem.hpp"
 #include "maps/map_source.hpp"
 #include "vision/cpu_matcher.hpp"
 #include "vision/keyframe_policy.hpp"
@@ -26,6 +27,9 @@ namespace orthonav::pipeline {
 struct PipelineConfig {
   dataset::CameraModel camera;
   double ground_elevation_m = 0.0;   // flat terrain under the flight (same reference as altitudes)
+  // Terrain heights: when given, the height above ground is the altitude minus the DEM under the
+  // predicted position (ground_elevation_m where the DEM has no height).
+  std::shared_ptr<const maps::Dem> dem;
   double match_latency_s = 0.5;      // frame capture -> fix reaches the filter
   double attitude_sigma_rad = 0.005; // autopilot roll/pitch accuracy, enters the fix covariance
   estimation::eskf::EskfConfig eskf;
@@ -51,6 +55,7 @@ struct PipelineStats {
   long fixes_fused = 0, fixes_rejected = 0;
   long relocalization_requests = 0;
   long heading_updates = 0;
+  long dem_misses = 0;  // frames where the DEM had no height under the prediction
   double vo_ms_total = 0.0, vo_ms_max = 0.0;
   double match_ms_total = 0.0, match_ms_max = 0.0;
 };
@@ -124,6 +129,8 @@ class NavPipeline final : public estimation::Estimator {
   void maybe_match(const estimation::FrameInput& frame, bool vo_lost);
   // The autopilot attitude with the estimated heading offset removed.
   geo::EulerRad corrected_attitude() const;
+  // Height above ground over `where` (latest altitude minus the terrain there).
+  double height_agl_m(const geo::LatLon& where);
 
   PipelineConfig config_;
   std::shared_ptr<const maps::MapSource> map_;

@@ -48,11 +48,13 @@ score::Estimate to_record(const estimation::NavEstimate& e) {
 }  // namespace
 
 std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& ds,
-                                                      std::shared_ptr<const maps::MapSource> map, bool compare_naive) {
+                                                      std::shared_ptr<const maps::MapSource> map, bool compare_naive,
+                                                      std::shared_ptr<const maps::Dem> dem) {
   if (kind == EstimatorKind::kDeadReckoning) return std::make_unique<estimation::DeadReckoningEstimator>();
   pipeline::PipelineConfig cfg;
   cfg.camera = ds.flight.camera;
   cfg.ground_elevation_m = ds.flight.ground_elevation_m;
+  cfg.dem = std::move(dem);
   if (compare_naive) cfg.shadow_matcher = std::make_shared<vision::NaiveSiftMatcher>();
   return std::make_unique<pipeline::NavPipeline>(cfg, std::move(map));
 }
@@ -246,7 +248,13 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   } else if (options.estimator == EstimatorKind::kFull) {
     spdlog::warn("no map for this dataset (give --map): running IMU + visual odometry only");
   }
-  auto estimator = make_estimator(options.estimator, ds, map, options.compare_naive);
+  if (!options.dem_override.empty()) ds.flight.dem = std::filesystem::absolute(options.dem_override).string();
+  std::shared_ptr<const maps::Dem> dem;
+  if (!ds.flight.dem.empty()) {
+    dem = std::make_shared<maps::Dem>(maps::Dem::open(ds.dem_path().string()));
+    spdlog::info("terrain: {}", dem->description());
+  }
+  auto estimator = make_estimator(options.estimator, ds, map, options.compare_naive, dem);
   spdlog::info("replay: {} frames, {} IMU samples, estimator: {}", ds.frames.size(), ds.imu.size(), estimator->name());
   RunResult run_result = run(ds, *estimator);
   auto* nav = dynamic_cast<pipeline::NavPipeline*>(estimator.get());

@@ -11,6 +11,7 @@
 
 #include "dataset/dataset.hpp"
 #include "estimation/estimator.hpp"
+#include "maps/dem.hpp"
 #include "maps/map_source.hpp"
 #include "score/score.hpp"
 
@@ -32,6 +33,7 @@ enum class EstimatorKind {
 
 struct ReplayOptions {
   std::string map_override;   // --map; empty = the dataset's flight.yaml map
+  std::string dem_override;   // --dem; empty = the dataset's flight.yaml dem (if any)
   std::string title;          // report title (attribution appended by callers)
   EstimatorKind estimator = EstimatorKind::kFull;
   bool compare_naive = false; // also run the naive SIFT matcher on each normal keyframe (not fused)
@@ -77,7 +79,8 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
 // The estimator for a dataset: the full pipeline (map may be null: VO + IMU only) or the baseline.
 std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& dataset,
                                                       std::shared_ptr<const maps::MapSource> map,
-                                                      bool compare_naive = false);
+                                                      bool compare_naive = false,
+                                                      std::shared_ptr<const maps::Dem> dem = nullptr);
 
 // One markdown table row of a report (scripts/vision_flights.sh collects them), and its header.
 std::string table_header();
