@@ -148,11 +148,64 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
   if (plan.regions.empty()) reloc_.on_result(plan.id, false, frame.t_s);
 }
 
+std::optional<vision::SatelliteFix> NavPipeline::vote(const MatchAttempt& a) {
+  const WeakVoteOptions& o = config_.vote;
+  const auto& d = a.diag;
+  if (!o.enabled || a.region_offset_m != 0.0 || !d.has_candidate || d.peak_score < o.min_peak ||
+      d.peak_to_sidelobe < o.min_peak_to_sidelobe || d.uniqueness < o.min_uniqueness || !geo::is_valid(a.searched_around))
+    return std::nullopt;
+  const geo::LocalFrame f({a.searched_around.lat_deg, a.searched_around.lon_deg, 0.0});
+  const Eigen::Vector3d ned = f.to_ned({d.candidate.lat_deg, d.candidate.lon_deg, 0.0});
+  candidates_.push_back({a.t_frame_s, {ned.x(), ned.y()}, d.coarse_gsd_m});
+  while (!candidates_.empty() && candidates_.front().t_s < a.t_frame_s - o.window_s) candidates_.pop_front();
+  const int n = o.votes;
+  if (int(candidates_.size()) < n) return std::nullopt;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  double gsd = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const auto& c = candidates_[candidates_.size() - 1 - i];
+    mean += c.offset_ne_m / n;
+    gsd = std::max(gsd, c.gsd_m);
+  }
+  const double tol = std::max(o.tolerance_m, 2.0 * gsd);
+  double spread2 = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const auto& c = candidates_[candidates_.size() - 1 - i];
+    if ((c.offset_ne_m - mean).norm() > 0.5 * tol) return std::nullopt;
+    spread2 += (c.offset_ne_m - mean).squaredNorm() / n;
+  }
+  candidates_.clear();  // used: the next vote needs fresh evidence
+  vision::SatelliteFix fix;
+  fix.t_frame_s = a.t_frame_s;
+  fix.ok = true;
+  fix.reason = vision::NoFixReason::kNone;
+  fix.detail = "voted: " + std::to_string(n) + " agreeing weak peaks";
+  const geo::LatLonAlt p = f.from_ned({mean.x(), mean.y(), 0.0});
+  fix.position = {p.lat_deg, p.lon_deg};
+  const double sigma = std::max({o.min_sigma_m, gsd, std::sqrt(spread2)});
+  fix.cov_ne_m2 = Eigen::Matrix2d::Identity() * sigma * sigma;
+  fix.diag = d;
+  return fix;
+}
+
 void NavPipeline::deliver_due_fixes(double t_s) {
   while (!pending_.empty() && pending_.front().deliver_at_s <= t_s) {
     PendingFix p = std::move(pending_.front());
     pending_.pop_front();
     bool fused = false;
+    if (!p.fix.ok) {
+      if (auto voted = vote(attempts_[p.attempt])) {
+        ++stats_.voted_fixes;
+        MatchAttempt& a = attempts_[p.attempt];
+        a.voted = true;
+        a.position = voted->position;
+        a.sigma_m = std::sqrt(voted->cov_ne_m2.trace());
+        p.fix = std::move(*voted);  // fused below like any fix (gate included); no heading update
+        p.fix.diag.rotation_deg = std::nan("");
+      }
+    } else {
+      candidates_.clear();
+    }
     if (p.fix.ok) {
       ++stats_.matches_ok;
       const auto outcome = filter_.on_sat_fix({p.fix.t_frame_s, p.fix.position, p.fix.cov_ne_m2});
@@ -161,7 +214,7 @@ void NavPipeline::deliver_due_fixes(double t_s) {
       attempts_[p.attempt].fused = fused;
       // A fused fix measured the autopilot's yaw error: the request carried the correction, the
       // matcher found the rotation left (map vs frame, the negative of the remaining yaw error).
-      if (fused && config_.correct_heading &&
+      if (fused && config_.correct_heading && std::isfinite(p.fix.diag.rotation_deg) &&
           heading_.update(p.fix.t_frame_s, p.heading_offset_rad - p.fix.diag.rotation_deg * 3.14159265358979323846 / 180.0,
                           config_.matcher_yaw_sigma_rad))
         ++stats_.heading_updates;

@@ -24,6 +24,21 @@
 
 namespace orthonav::pipeline {
 
+// Weak-peak voting: a coarse peak too weak to trust alone is a fix when the same offset from the
+// prediction comes back on consecutive keyframes (unrelated peaks land anywhere in the search disc;
+// three agreeing within 10 m by chance is ~1e-4 even for a 50 m disc). The voted fix still goes
+// through the filter's gate, with a covariance of at least min_sigma_m per axis.
+struct WeakVoteOptions {
+  bool enabled = true;
+  int votes = 3;
+  double window_s = 12.0;
+  double min_peak = 0.07;         // unrelated windows peak at <= 0.10: alone it proves nothing
+  double min_peak_to_sidelobe = 3.0;
+  double min_uniqueness = 0.3;    // repetitive ground (field grids) repeats a wrong offset too
+  double tolerance_m = 10.0;      // candidates agree within this (and within 2 coarse pixels)
+  double min_sigma_m = 6.0;
+};
+
 struct PipelineConfig {
   dataset::CameraModel camera;
   double ground_elevation_m = 0.0;   // flat terrain under the flight (same reference as altitudes)
@@ -37,6 +52,7 @@ struct PipelineConfig {
   vision::CpuMatcherOptions matcher;
   vision::KeyframePolicyOptions keyframes;
   vision::RelocOptions reloc;
+  WeakVoteOptions vote;
   // The autopilot heading offset, estimated from the matcher's measured yaw error of fused fixes and
   // removed from the yaw given to VO and the matcher (false: autopilot yaw as reported).
   bool correct_heading = true;
@@ -55,6 +71,7 @@ struct PipelineStats {
   long fixes_fused = 0, fixes_rejected = 0;
   long relocalization_requests = 0;
   long heading_updates = 0;
+  long voted_fixes = 0;  // fixes from agreeing weak peaks (included in fixes_fused/rejected)
   long dem_misses = 0;  // frames where the DEM had no height under the prediction
   double vo_ms_total = 0.0, vo_ms_max = 0.0;
   double match_ms_total = 0.0, match_ms_max = 0.0;
@@ -84,6 +101,7 @@ struct MatchAttempt {
   double heading_offset_deg = 0.0;  // the heading correction applied to the autopilot yaw
   bool ok = false;
   bool fused = false;
+  bool voted = false;  // no fix alone; its weak peak completed a vote (position/sigma: the voted fix)
   vision::NoFixReason reason = vision::NoFixReason::kBadInput;
   geo::LatLon position;
   double sigma_m = 0.0;
@@ -146,6 +164,14 @@ class NavPipeline final : public estimation::Estimator {
   std::vector<FixRecord> fixes_;
   std::vector<MatchAttempt> attempts_;
   std::vector<SearchSpan> searches_;
+  struct WeakCandidate {
+    double t_s;
+    Eigen::Vector2d offset_ne_m;  // candidate minus prediction at its frame
+    double gsd_m;
+  };
+  std::deque<WeakCandidate> candidates_;
+  // A weak candidate of a failed match; returns a voted fix when the last `votes` agree.
+  std::optional<vision::SatelliteFix> vote(const MatchAttempt& a);
   std::vector<std::string> events_;
   PipelineStats stats_;
   std::int64_t frame_index_ = 0;

@@ -163,23 +163,23 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
   std::ofstream out(csv);
   out << "t_s,region_offset_m,search_radius_m,prior_error_m,heading_offset_deg,ok,fused,reason,error_m,sigma_m,"
          "peak,uniqueness,peak_to_sidelobe,inliers,patches,rotation_deg,scale,frame_structure,ms,"
-         "naive_ok,naive_error_m,naive_ms\n";
+         "naive_ok,naive_error_m,naive_ms,voted\n";
   for (const auto& a : p.match_attempts()) {
     auto it = std::lower_bound(truth.begin(), truth.end(), a.t_frame_s - 1e-3,
                                [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
     const bool has_truth = it != truth.end() && std::abs(it->t_s - a.t_frame_s) <= 1e-3;
     const geo::LatLon tr = has_truth ? geo::LatLon{it->position.lat_deg, it->position.lon_deg} : geo::LatLon{};
     const double prior_err = has_truth ? geo::distance_m(a.searched_around, tr) : -1.0;
-    const double err = has_truth && a.ok ? geo::distance_m(a.position, tr) : -1.0;
+    const double err = has_truth && (a.ok || a.voted) ? geo::distance_m(a.position, tr) : -1.0;
     const auto& d = a.diag;
     const double naive_err = has_truth && a.shadow_ok ? geo::distance_m(a.shadow_position, tr) : -1.0;
     char line[512];
     std::snprintf(line, sizeof line,
-                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f,%d,%.3f,%.1f\n",
+                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f,%d,%.3f,%.1f,%d\n",
                   a.t_frame_s, a.region_offset_m, d.search_radius_m, prior_err, a.heading_offset_deg, a.ok ? 1 : 0,
                   a.fused ? 1 : 0, vision::to_string(a.reason), err, a.sigma_m, d.peak_score, d.uniqueness,
                   d.peak_to_sidelobe, d.patches_inliers, d.patches_tried, d.rotation_deg, d.scale, d.frame_structure,
-                  d.ms_total, a.shadow_run ? (a.shadow_ok ? 1 : 0) : -1, naive_err, a.shadow_ms);
+                  d.ms_total, a.shadow_run ? (a.shadow_ok ? 1 : 0) : -1, naive_err, a.shadow_ms, a.voted ? 1 : 0);
     out << line;
   }
 }

@@ -214,6 +214,8 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     if (pk.score >= o.min_peak_score && pk.psr() >= o.min_peak_to_sidelobe && pk.uniqueness() >= o.min_uniqueness) break;
   }
   if (!have) return finish(reject(fix, NoFixReason::kNoMapCoverage, "frame and window do not overlap enough"));
+  fix.diag.has_candidate = true;
+  fix.diag.candidate = wc.pixel_to_latlon(best.nadir_px.x(), best.nadir_px.y());
   fix.diag.peak_score = best.peak.score;
   fix.diag.second_score = best.peak.second_score;
   fix.diag.uniqueness = best.peak.uniqueness();
@@ -224,7 +226,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     return finish(reject(fix, NoFixReason::kWeakPeak, "peak-to-sidelobe " + fmt(fix.diag.peak_to_sidelobe, 2)));
   if (fix.diag.uniqueness < o.min_uniqueness)
     return finish(reject(fix, NoFixReason::kAmbiguous, "uniqueness " + fmt(fix.diag.uniqueness, 3)));
-  const geo::LatLon coarse_ll = wc.pixel_to_latlon(best.nadir_px.x(), best.nadir_px.y());
+  const geo::LatLon coarse_ll = fix.diag.candidate;
 
   // ---- fine: independent patches around the coarse solution, then a robust similarity ----
   t = Clock::now();

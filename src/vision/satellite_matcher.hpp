@@ -58,6 +58,10 @@ struct MatchDiagnostics {
   double rotation_deg = 0.0;      // fitted rotation (map vs. orthorectified frame)
   double scale = 1.0;             // fitted scale (map vs. frame; 1 = height right)
   double offset_from_prior_m = 0.0;
+  // Where the coarse stage's best peak put the aircraft, whether or not the gates accepted it: a
+  // weak peak that keeps agreeing over consecutive keyframes is evidence (the pipeline votes on it).
+  bool has_candidate = false;
+  geo::LatLon candidate;
   double frame_structure = 0.0, map_structure = 0.0;  // mean structure weight in [0, 1]
   double ms_total = 0.0, ms_ortho = 0.0, ms_coarse = 0.0, ms_refine = 0.0;
 };
