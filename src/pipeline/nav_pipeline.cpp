@@ -152,7 +152,8 @@ std::optional<vision::SatelliteFix> NavPipeline::vote(const MatchAttempt& a) {
   const WeakVoteOptions& o = config_.vote;
   const auto& d = a.diag;
   if (!o.enabled || a.region_offset_m != 0.0 || !d.has_candidate || d.peak_score < o.min_peak ||
-      d.peak_to_sidelobe < o.min_peak_to_sidelobe || d.uniqueness < o.min_uniqueness || !geo::is_valid(a.searched_around))
+      d.peak_to_sidelobe < o.min_peak_to_sidelobe || d.uniqueness < o.min_uniqueness ||
+      d.search_radius_m > o.max_search_radius_m || !geo::is_valid(a.searched_around))
     return std::nullopt;
   const geo::LocalFrame f({a.searched_around.lat_deg, a.searched_around.lon_deg, 0.0});
   const Eigen::Vector3d ned = f.to_ned({d.candidate.lat_deg, d.candidate.lon_deg, 0.0});

@@ -26,7 +26,7 @@ namespace orthonav::pipeline {
 
 // Weak-peak voting: a coarse peak too weak to trust alone is a fix when the same offset from the
 // prediction comes back on consecutive keyframes (unrelated peaks land anywhere in the search disc;
-// three agreeing within 10 m by chance is ~1e-4 even for a 50 m disc). The voted fix still goes
+// three agreeing within 10 m by chance is ~1e-4 for a 50 m disc). The voted fix still goes
 // through the filter's gate, with a covariance of at least min_sigma_m per axis.
 struct WeakVoteOptions {
   bool enabled = true;
@@ -35,6 +35,10 @@ struct WeakVoteOptions {
   double min_peak = 0.07;         // unrelated windows peak at <= 0.10: alone it proves nothing
   double min_peak_to_sidelobe = 3.0;
   double min_uniqueness = 0.3;    // repetitive ground (field grids) repeats a wrong offset too
+  // Only with a confident prediction: the chance that unrelated peaks agree grows with the disc, and
+  // a wide search is where a wrong vote would be believed (measured: NAIP 2009 vs 2020, a 256 m wrong
+  // vote from a 140 m search radius).
+  double max_search_radius_m = 100.0;
   double tolerance_m = 10.0;      // candidates agree within this (and within 2 coarse pixels)
   double min_sigma_m = 6.0;
 };
