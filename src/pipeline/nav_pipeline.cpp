@@ -1,6 +1,7 @@
 #include "pipeline/nav_pipeline.hpp"
 
 #include <cmath>
+#include <numbers>
 
 #include "geo/attitude.hpp"
 
@@ -129,7 +130,7 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
     a.searched_around = region.center;
     a.region_offset_m = region.offset_m;
     const double heading_off = config_.correct_heading ? heading_.offset_rad() : 0.0;
-    a.heading_offset_deg = heading_off * 180.0 / 3.14159265358979323846;
+    a.heading_offset_deg = heading_off * 180.0 / std::numbers::pi;
     a.ok = fix.ok;
     a.reason = fix.reason;
     a.position = fix.position;
@@ -153,7 +154,7 @@ std::optional<vision::SatelliteFix> NavPipeline::vote(const MatchAttempt& a) {
   const auto& d = a.diag;
   if (!o.enabled || a.region_offset_m != 0.0 || !d.has_candidate || d.peak_score < o.min_peak ||
       d.peak_to_sidelobe < o.min_peak_to_sidelobe || d.uniqueness < o.min_uniqueness ||
-      d.search_radius_m > o.max_search_radius_m || !geo::is_valid(a.searched_around))
+      !geo::is_valid(a.searched_around))
     return std::nullopt;
   const geo::LocalFrame f({a.searched_around.lat_deg, a.searched_around.lon_deg, 0.0});
   const Eigen::Vector3d ned = f.to_ned({d.candidate.lat_deg, d.candidate.lon_deg, 0.0});
@@ -168,6 +169,7 @@ std::optional<vision::SatelliteFix> NavPipeline::vote(const MatchAttempt& a) {
     mean += c.offset_ne_m / n;
     gsd = std::max(gsd, c.gsd_m);
   }
+  if (mean.norm() > o.max_offset_m) return std::nullopt;
   const double tol = std::max(o.tolerance_m, 2.0 * gsd);
   double spread2 = 0.0;
   for (int i = 0; i < n; ++i) {
@@ -216,7 +218,7 @@ void NavPipeline::deliver_due_fixes(double t_s) {
       // A fused fix measured the autopilot's yaw error: the request carried the correction, the
       // matcher found the rotation left (map vs frame, the negative of the remaining yaw error).
       if (fused && config_.correct_heading && std::isfinite(p.fix.diag.rotation_deg) &&
-          heading_.update(p.fix.t_frame_s, p.heading_offset_rad - p.fix.diag.rotation_deg * 3.14159265358979323846 / 180.0,
+          heading_.update(p.fix.t_frame_s, p.heading_offset_rad - p.fix.diag.rotation_deg * std::numbers::pi / 180.0,
                           config_.matcher_yaw_sigma_rad))
         ++stats_.heading_updates;
       if (!fused) events_.push_back("fix at t=" + std::to_string(p.fix.t_frame_s) + " rejected: " + to_string(outcome));

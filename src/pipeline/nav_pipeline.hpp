@@ -35,10 +35,10 @@ struct WeakVoteOptions {
   double min_peak = 0.07;         // unrelated windows peak at <= 0.10: alone it proves nothing
   double min_peak_to_sidelobe = 3.0;
   double min_uniqueness = 0.3;    // repetitive ground (field grids) repeats a wrong offset too
-  // Only with a confident prediction: the chance that unrelated peaks agree grows with the disc, and
-  // a wide search is where a wrong vote would be believed (measured: NAIP 2009 vs 2020, a 256 m wrong
-  // vote from a 140 m search radius).
-  double max_search_radius_m = 100.0;
+  // A vote confirms a prediction, it does not re-localize: the agreed offset must be this close to
+  // the prediction (measured: NAIP 2009 vs 2020, repetitive farmland gave three agreeing peaks 256 m
+  // off truth during a wide search; every correct vote was within 66 m).
+  double max_offset_m = 50.0;
   double tolerance_m = 10.0;      // candidates agree within this (and within 2 coarse pixels)
   double min_sigma_m = 6.0;
 };
