@@ -59,7 +59,7 @@ int main(int argc, char** argv) {
   std::printf("  real-time factor %.1fx (wall %.1f s); CPU %.2f s per flight second (incl. JPEG decode, scoring)\n",
               s.realtime_factor, s.timings.wall_s, cpu_s / std::max(1.0, s.timings.flight_duration_s));
   for (const auto& st : s.timings.stages)
-    std::printf("  %-9s mean %7.1f ms  max %7.1f ms  (%ld calls)\n", st.stage.c_str(), st.calls ? st.total_ms / st.calls : 0.0,
+    std::printf("  %-9s mean %7.1f ms  max %7.1f ms  (%ld calls)\n", st.stage.c_str(), st.calls ? st.total_ms / double(st.calls) : 0.0,
                 st.max_ms, st.calls);
   std::printf("  accuracy: within 20 m %.1f %%, median %.1f m\n", 100 * s.within_20m, s.median_m);
   if (keep.empty()) fs::remove_all(dir);

@@ -55,7 +55,7 @@ void print_report(const replay::ReplayReport& report) {
   if (report.fixes) {
     const auto& f = *report.fixes;
     std::cout << "satellite matching: " << f.matches_tried << " tried, " << f.fixes << " fixes (" << f.fused
-              << " fused), false fixes (>30 m) " << f.false_fixes << " (" << f.false_fused
+              << " fused, " << f.voted << " voted), false fixes (>30 m) " << f.false_fixes << " (" << f.false_fused
               << " fused), fix error median " << f.median_error_m << " m, p95 " << f.p95_error_m << " m, max "
               << f.max_error_m << " m; re-localization requests " << f.relocalization_requests << "\n";
     std::cout << "re-localization searches " << f.searches << ", re-anchored " << f.reanchored << ", time to re-anchor median "

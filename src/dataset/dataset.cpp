@@ -1,5 +1,8 @@
 #include "dataset/dataset.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 #include <opencv2/imgcodecs.hpp>
 
 #include "dataset/internal.hpp"
@@ -58,6 +61,12 @@ cv::Mat Dataset::load_image(const FrameRecord& frame) const {
   }
   if (image.empty()) throw DatasetError(file.string(), 0, 0, "cannot decode image (corrupt or not an image file)");
   return image;
+}
+
+const TruthRecord* truth_at(const std::vector<TruthRecord>& truth, double t_s, double tolerance_s) {
+  const auto it = std::lower_bound(truth.begin(), truth.end(), t_s - tolerance_s,
+                                   [](const TruthRecord& r, double t) { return r.t_s < t; });
+  return it != truth.end() && std::abs(it->t_s - t_s) <= tolerance_s ? &*it : nullptr;
 }
 
 fs::path Dataset::dem_path() const {

@@ -98,6 +98,8 @@ struct Dataset {
 Dataset load_dataset(const std::filesystem::path& dir);
 // Ground truth for scoring only; empty when the dataset has none.
 std::vector<TruthRecord> load_truth(const std::filesystem::path& dir);
+// The truth record stamped t_s (within tolerance_s) in a time-ordered list, or null.
+const TruthRecord* truth_at(const std::vector<TruthRecord>& truth, double t_s, double tolerance_s = 1e-3);
 
 // A folder of geotagged JPEGs (EXIF GPS + DateTimeOriginal): frames in time order; EXIF positions
 // become truth (load_truth returns them for such a folder), the first one the initial fix.

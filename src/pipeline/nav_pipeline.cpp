@@ -25,6 +25,12 @@ NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapS
       reloc_(config_.reloc, map_.get()),
       heading_(config_.heading) {}
 
+double NavPipeline::height_agl_m(double t_s) {
+  if (!config_.dem) return altitude_->alt_m - config_.ground_elevation_m;
+  const auto p = filter_.estimate_at(t_s).position;
+  return height_agl_m(geo::LatLon{p.lat_deg, p.lon_deg});
+}
+
 double NavPipeline::height_agl_m(const geo::LatLon& where) {
   double ground_m = config_.ground_elevation_m;
   if (config_.dem) {
@@ -79,8 +85,7 @@ void NavPipeline::on_frame(const estimation::FrameInput& frame) {
     vf.attitude = corrected_attitude();
     if (config_.correct_heading)
       vf.heading_sigma_rad = std::hypot(heading_.sigma_rad(frame.t_s), config_.heading.white_sigma_rad);
-    const auto p = filter_.estimate_at(frame.t_s).position;
-    vf.height_agl_m = height_agl_m({p.lat_deg, p.lon_deg});
+    vf.height_agl_m = height_agl_m(frame.t_s);
     const vision::VoResult vo = vo_.process(vf);
     stats_.vo_ms_total += vo.ms;
     stats_.vo_ms_max = std::max(stats_.vo_ms_max, vo.ms);
@@ -222,7 +227,6 @@ void NavPipeline::deliver_due_fixes(double t_s) {
                           config_.matcher_yaw_sigma_rad))
         ++stats_.heading_updates;
       if (!fused) events_.push_back("fix at t=" + std::to_string(p.fix.t_frame_s) + " rejected: " + to_string(outcome));
-      fixes_.push_back({p.fix.t_frame_s, p.fix.position, std::sqrt(p.fix.cov_ne_m2.trace()), fused});
     }
     reloc_.on_result(p.keyframe_id, fused, t_s);
   }

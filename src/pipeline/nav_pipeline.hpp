@@ -89,15 +89,9 @@ struct SearchSpan {
   std::string why;
 };
 
-// A fix the matcher produced, kept for scoring its own error afterwards.
-struct FixRecord {
-  double t_frame_s = 0.0;
-  geo::LatLon position;
-  double sigma_m = 0.0;  // sqrt(trace of its covariance)
-  bool fused = false;
-};
 
-// Every match the pipeline ran (one per search region), for matches.csv and tuning.
+// Every match the pipeline ran (one per search region), for matches.csv, fixes.csv and tuning; the
+// fixes are the attempts that are ok or voted.
 struct MatchAttempt {
   double t_frame_s = 0.0;
   geo::LatLon searched_around;  // the region's centre (the prediction in normal flight)
@@ -133,7 +127,6 @@ class NavPipeline final : public estimation::Estimator {
   void on_hint(double t_s, const geo::LatLon& hint);
 
   const PipelineStats& stats() const { return stats_; }
-  const std::vector<FixRecord>& fixes() const { return fixes_; }
   const std::vector<MatchAttempt>& match_attempts() const { return attempts_; }
   const std::vector<SearchSpan>& searches() const { return searches_; }
   // Human-readable events (re-localization requests, re-anchoring, rejected fixes) since last call.
@@ -153,6 +146,7 @@ class NavPipeline final : public estimation::Estimator {
   geo::EulerRad corrected_attitude() const;
   // Height above ground over `where` (latest altitude minus the terrain there).
   double height_agl_m(const geo::LatLon& where);
+  double height_agl_m(double t_s);  // over the predicted position at t_s
 
   PipelineConfig config_;
   std::shared_ptr<const maps::MapSource> map_;
@@ -165,7 +159,6 @@ class NavPipeline final : public estimation::Estimator {
   std::optional<estimation::AttitudeInput> attitude_;
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;
-  std::vector<FixRecord> fixes_;
   std::vector<MatchAttempt> attempts_;
   std::vector<SearchSpan> searches_;
   struct WeakCandidate {

@@ -80,13 +80,14 @@ FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dat
   std::ofstream out(csv);
   out << "t_s,lat_deg,lon_deg,sigma_m,fused,error_m\n";
   std::vector<double> errors;
-  for (const auto& f : p.fixes()) {
-    auto it = std::lower_bound(truth.begin(), truth.end(), f.t_frame_s - 1e-3,
-                               [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
-    if (it == truth.end() || std::abs(it->t_s - f.t_frame_s) > 1e-3) continue;
-    const double err = geo::distance_m(f.position, {it->position.lat_deg, it->position.lon_deg});
+  for (const auto& f : p.match_attempts()) {
+    if (!f.ok && !f.voted) continue;
+    const dataset::TruthRecord* tr = dataset::truth_at(truth, f.t_frame_s);
+    if (!tr) continue;
+    const double err = geo::distance_m(f.position, {tr->position.lat_deg, tr->position.lon_deg});
     ++s.fixes;
     if (f.fused) ++s.fused;
+    if (f.voted) ++s.voted;
     if (err > kFalseFixM) {
       ++s.false_fixes;
       if (f.fused) ++s.false_fused;
@@ -123,10 +124,9 @@ FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dat
   double ours_ms = 0, naive_ms = 0;
   for (const auto& a : p.match_attempts()) {
     if (!a.shadow_run) continue;
-    auto it = std::lower_bound(truth.begin(), truth.end(), a.t_frame_s - 1e-3,
-                               [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
-    if (it == truth.end() || std::abs(it->t_s - a.t_frame_s) > 1e-3) continue;
-    const geo::LatLon tr{it->position.lat_deg, it->position.lon_deg};
+    const dataset::TruthRecord* rec = dataset::truth_at(truth, a.t_frame_s);
+    if (!rec) continue;
+    const geo::LatLon tr{rec->position.lat_deg, rec->position.lon_deg};
     ++b.keyframes;
     ours_ms += a.diag.ms_total;
     naive_ms += a.shadow_ms;
@@ -165,10 +165,9 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
          "peak,uniqueness,peak_to_sidelobe,inliers,patches,rotation_deg,scale,frame_structure,ms,"
          "naive_ok,naive_error_m,naive_ms,voted\n";
   for (const auto& a : p.match_attempts()) {
-    auto it = std::lower_bound(truth.begin(), truth.end(), a.t_frame_s - 1e-3,
-                               [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
-    const bool has_truth = it != truth.end() && std::abs(it->t_s - a.t_frame_s) <= 1e-3;
-    const geo::LatLon tr = has_truth ? geo::LatLon{it->position.lat_deg, it->position.lon_deg} : geo::LatLon{};
+    const dataset::TruthRecord* rec = dataset::truth_at(truth, a.t_frame_s);
+    const bool has_truth = rec != nullptr;
+    const geo::LatLon tr = has_truth ? geo::LatLon{rec->position.lat_deg, rec->position.lon_deg} : geo::LatLon{};
     const double prior_err = has_truth ? geo::distance_m(a.searched_around, tr) : -1.0;
     const double err = has_truth && (a.ok || a.voted) ? geo::distance_m(a.position, tr) : -1.0;
     const auto& d = a.diag;
@@ -263,6 +262,8 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
     run_result.timings.stages.push_back({"vo", st.vo_ms_total, st.frames, st.vo_ms_max});
     run_result.timings.stages.push_back({"match", st.match_ms_total, st.matches_tried, st.match_ms_max});
     for (const auto& e : nav->take_events()) spdlog::debug("pipeline: {}", e);
+    if (st.dem_misses > 0)
+      spdlog::warn("the DEM had no height under {} positions: flat ground_elevation_m used there", st.dem_misses);
   }
 
   std::filesystem::create_directories(out_dir);

@@ -53,6 +53,7 @@ struct FixSummary {
   int matches_tried = 0;
   int fixes = 0;            // matcher said "fix"
   int fused = 0;            // the filter accepted it
+  int voted = 0;            // of the fixes: from agreeing weak peaks (no single match passed)
   int false_fixes = 0;      // fixes more than 30 m from truth
   int false_fused = 0;      // ... that the filter accepted anyway
   double median_error_m = 0.0, p95_error_m = 0.0, max_error_m = 0.0;

@@ -47,10 +47,9 @@ VoCheckResult check_vo(const dataset::Dataset& ds, const std::vector<dataset::Tr
 
   const geo::LocalFrame frame({truth.front().position.lat_deg, truth.front().position.lon_deg, 0.0});
   auto truth_at = [&](double t_s) -> std::optional<Eigen::Vector2d> {
-    auto it = std::lower_bound(truth.begin(), truth.end(), t_s - 1e-3,
-                               [](const dataset::TruthRecord& r, double t) { return r.t_s < t; });
-    if (it == truth.end() || std::abs(it->t_s - t_s) > 1e-3) return std::nullopt;
-    const Eigen::Vector3d enu = frame.to_enu({it->position.lat_deg, it->position.lon_deg, 0.0});
+    const dataset::TruthRecord* rec = dataset::truth_at(truth, t_s);
+    if (!rec) return std::nullopt;
+    const Eigen::Vector3d enu = frame.to_enu({rec->position.lat_deg, rec->position.lon_deg, 0.0});
     return Eigen::Vector2d(enu.x(), enu.y());
   };
 
