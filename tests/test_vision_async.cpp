@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <set>
 #include <thread>
 
 #include "vision/keyframe_policy.hpp"
@@ -113,12 +114,20 @@ TEST(MatchWorker, NeverBlocksAndStampsFrameTime) {
   const auto out = worker.poll();
   EXPECT_EQ(worker.submitted(), 6u);
   EXPECT_GE(worker.dropped(), 2u);  // bounded queue of 2 behind a running match
-  EXPECT_EQ(out.size() + worker.dropped(), 6u);
+  // Every job comes back once: matched, or reported as dropped (so nobody waits for it forever).
+  EXPECT_EQ(out.size(), 6u);
+  std::uint64_t dropped = 0;
+  std::set<std::uint64_t> ids;
   for (const auto& o : out) {
+    ids.insert(o.id);
     EXPECT_EQ(o.fix.t_frame_s, 10.0 + double(o.id));
-    EXPECT_TRUE(o.fix.ok);
+    EXPECT_EQ(o.fix.ok, !o.dropped);
+    dropped += o.dropped;
   }
+  EXPECT_EQ(ids.size(), 6u);
+  EXPECT_EQ(dropped, worker.dropped());
   EXPECT_EQ(out.back().id, 5u);  // the newest request always survives
+  EXPECT_FALSE(out.back().dropped);
   EXPECT_TRUE(worker.poll().empty());
 }
 

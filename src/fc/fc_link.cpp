@@ -419,6 +419,8 @@ nlohmann::json FcLink::status() const {
                  {"imu_redundant", is.imu_redundant}, {"attitude", is.attitude},
                  {"attitude_dropped", is.attitude_dropped}, {"altitude", is.altitude},
                  {"altitude_dropped", is.altitude_dropped}, {"fixes", is.fixes}, {"fixes_rejected", is.fixes_rejected},
+                 {"baro", is.baro}, {"baro_dropped", is.baro_dropped}, {"sim_pose", is.sim_pose},
+                 {"sim_pose_dropped", is.sim_pose_dropped},
                  {"clamped_time", is.clamped_time}, {"autopilot_reboots", is.clock_resets},
                  {"boot_offset_s", is.boot_offset_s}};
   j["commands"] = {{"hints_accepted", hints_accepted_.get()}, {"hints_denied", hints_denied_.get()},

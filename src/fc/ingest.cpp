@@ -24,7 +24,7 @@ bool vec_ok(const std::array<double, 3>& v, double lim) {
 double SensorIngest::local_time(double boot_s, double arrival_t_s, double& last_t_s) {
   if (clock_.add(boot_s, arrival_t_s)) {
     resets_.inc();
-    last_imu_t_s_ = last_att_t_s_ = last_alt_t_s_ = -1e300;
+    last_imu_t_s_ = last_att_t_s_ = last_alt_t_s_ = last_baro_t_s_ = -1e300;
   }
   double t = clock_.to_local_t_s(boot_s).value_or(arrival_t_s);
   if (t > arrival_t_s) {
@@ -185,6 +185,69 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
       if (cb_.on_fix) cb_.on_fix(fix);
       return;
     }
+    case ScaledPressure::kId: {
+      const auto m = *f.as<ScaledPressure>();
+      // ISA troposphere: h = 44330.77 m * (1 - (p / 1013.25 hPa)^0.190263).
+      if (!std::isfinite(m.press_abs) || m.press_abs < 10.0f || m.press_abs > 1200.0f) {
+        baro_dropped_.inc();
+        return;
+      }
+      const double h = 44330.77 * (1.0 - std::pow(static_cast<double>(m.press_abs) / 1013.25, 0.190263));
+      baro_.inc();
+      if (cb_.on_baro) cb_.on_baro({local_time(m.time_boot_ms * 1e-3, at, last_baro_t_s_), h});
+      return;
+    }
+    case SimState::kId: {
+      const auto m = *f.as<SimState>();
+      SimPoseSample p;
+      p.t_s = at;
+      // SITL fills the float lat/lon scaled like degE7: the _int extension fields are the reliable ones.
+      p.lat_deg = m.lat_int != 0 ? m.lat_int * 1e-7 : static_cast<double>(m.lat);
+      p.lon_deg = m.lon_int != 0 ? m.lon_int * 1e-7 : static_cast<double>(m.lon);
+      p.has_alt = true;
+      p.alt_msl_m = m.alt;
+      p.roll_rad = m.roll;
+      p.pitch_rad = m.pitch;
+      p.yaw_rad = m.yaw;
+      p.has_velocity = true;
+      p.v_ned_mps = {m.vn, m.ve, m.vd};
+      p.msgid = SimState::kId;
+      if (!std::isfinite(p.lat_deg) || !std::isfinite(p.lon_deg) || std::fabs(p.lat_deg) > 90 ||
+          std::fabs(p.lon_deg) > 180 || !std::isfinite(p.alt_msl_m) || !std::isfinite(p.roll_rad) ||
+          !std::isfinite(p.pitch_rad) || !std::isfinite(p.yaw_rad) || !vec_ok(p.v_ned_mps, 500.0)) {
+        sim_pose_dropped_.inc();
+        return;
+      }
+      last_sim_state_t_s_ = at;
+      sim_pose_.inc();
+      if (cb_.on_sim_pose) cb_.on_sim_pose(p);
+      return;
+    }
+    case Simstate::kId: {
+      if (at - last_sim_state_t_s_ < 1.0) return;  // SIM_STATE has the altitude too: prefer it
+      const auto m = *f.as<Simstate>();
+      SimPoseSample p;
+      p.t_s = at;
+      p.lat_deg = m.lat * 1e-7;
+      p.lon_deg = m.lng * 1e-7;
+      p.roll_rad = m.roll;
+      p.pitch_rad = m.pitch;
+      p.yaw_rad = m.yaw;
+      p.msgid = Simstate::kId;
+      if (std::fabs(p.lat_deg) > 90 || std::fabs(p.lon_deg) > 180 || !std::isfinite(p.roll_rad) ||
+          !std::isfinite(p.pitch_rad) || !std::isfinite(p.yaw_rad)) {
+        sim_pose_dropped_.inc();
+        return;
+      }
+      sim_pose_.inc();
+      if (cb_.on_sim_pose) cb_.on_sim_pose(p);
+      return;
+    }
+    case EkfStatusReport::kId: {
+      const auto m = *f.as<EkfStatusReport>();
+      if (cb_.on_ekf_status) cb_.on_ekf_status({at, m.flags});
+      return;
+    }
     default:
       return;
   }
@@ -201,6 +264,10 @@ IngestStats SensorIngest::stats() const {
   s.altitude_dropped = alt_dropped_.get();
   s.fixes = fixes_.get();
   s.fixes_rejected = fixes_rejected_.get();
+  s.baro = baro_.get();
+  s.baro_dropped = baro_dropped_.get();
+  s.sim_pose = sim_pose_.get();
+  s.sim_pose_dropped = sim_pose_dropped_.get();
   s.clamped_time = clamped_.get();
   s.clock_resets = resets_.get();
   s.imu_msgid = static_cast<uint32_t>(imu_msgid_.get());

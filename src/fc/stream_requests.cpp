@@ -6,6 +6,11 @@ namespace orthonav::fc {
 
 using namespace mavlink::enums;
 
+std::vector<StreamWant> simulator_stream_wants() {
+  // SITL: the true pose for the rendered camera (SIMSTATE is also part of EXTRA1 with ATTITUDE).
+  return {{mavlink::SimState::kId, 30.0, static_cast<uint8_t>(MAV_DATA_STREAM_EXTRA1), mavlink::Simstate::kId}};
+}
+
 std::vector<StreamWant> default_stream_wants() {
   return {
       {mavlink::HighresImu::kId, 100.0, static_cast<uint8_t>(MAV_DATA_STREAM_RAW_SENSORS), mavlink::RawImu::kId},
@@ -13,6 +18,7 @@ std::vector<StreamWant> default_stream_wants() {
       {mavlink::GlobalPositionInt::kId, 10.0, static_cast<uint8_t>(MAV_DATA_STREAM_POSITION), 0},
       {mavlink::GpsRawInt::kId, 5.0, static_cast<uint8_t>(MAV_DATA_STREAM_EXTENDED_STATUS), 0},
       {mavlink::VfrHud::kId, 5.0, static_cast<uint8_t>(MAV_DATA_STREAM_EXTRA2), 0},
+      {mavlink::ScaledPressure::kId, 10.0, static_cast<uint8_t>(MAV_DATA_STREAM_RAW_SENSORS), 0},
       {mavlink::EkfStatusReport::kId, 1.0, static_cast<uint8_t>(MAV_DATA_STREAM_EXTRA3), 0},
   };
 }

@@ -21,6 +21,8 @@ struct StreamWant {
 };
 
 std::vector<StreamWant> default_stream_wants();
+// What a camera rendered from a simulator's true pose needs on top (SIM_STATE, else SIMSTATE).
+std::vector<StreamWant> simulator_stream_wants();
 
 using StreamRequest = std::variant<mavlink::CommandLong, mavlink::RequestDataStream>;
 

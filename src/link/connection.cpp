@@ -12,7 +12,7 @@ namespace orthonav::link {
 namespace {
 
 constexpr const char* kForms =
-    "expected serial:/dev/ttyXXX[:BAUD[:rtscts]], udp://ADDR:PORT (listen), udpout://HOST:PORT or tcp://HOST:PORT";
+    "expected serial:/dev/ttyXXX[:BAUD[:rtscts]], udp://ADDR:PORT (listen), udpout://HOST:PORT, tcp://HOST:PORT (connect) or tcpin://ADDR:PORT (listen)";
 
 [[noreturn]] void fail(std::string_view text, const std::string& why) {
   throw std::invalid_argument("connection '" + std::string(text) + "': " + why + "; " + kForms);
@@ -49,7 +49,7 @@ void parse_host_port(std::string_view hp, std::string_view text, ConnectionSpec&
 
 bool looks_like_connection(std::string_view t) {
   return t.starts_with("serial:") || t.starts_with("udp://") || t.starts_with("udpin://") ||
-         t.starts_with("udpout://") || t.starts_with("tcp://");
+         t.starts_with("udpout://") || t.starts_with("tcp://") || t.starts_with("tcpin://");
 }
 
 ConnectionSpec parse_connection(std::string_view text) {
@@ -93,6 +93,11 @@ ConnectionSpec parse_connection(std::string_view text) {
     parse_host_port(text.substr(6), text, spec);
     return spec;
   }
+  if (text.starts_with("tcpin://")) {
+    spec.kind = ConnectionKind::kTcpListen;
+    parse_host_port(text.substr(8), text, spec);
+    return spec;
+  }
   fail(text, "unknown scheme");
 }
 
@@ -102,6 +107,7 @@ std::unique_ptr<Transport> make_transport(const ConnectionSpec& spec) {
     case ConnectionKind::kUdpListen: return std::make_unique<UdpTransport>(UdpConfig{spec.host, spec.port, true});
     case ConnectionKind::kUdpOut: return std::make_unique<UdpTransport>(UdpConfig{spec.host, spec.port, false});
     case ConnectionKind::kTcp: return std::make_unique<TcpTransport>(TcpConfig{spec.host, spec.port, 2000});
+    case ConnectionKind::kTcpListen: return std::make_unique<TcpTransport>(TcpConfig{spec.host, spec.port, 500, true});
   }
   throw std::invalid_argument("unknown connection kind");
 }

@@ -1,6 +1,7 @@
 // Connection strings for the flight-controller link, parsed into a transport:
 //   serial:/dev/ttyTHS1:921600[:rtscts]   udp://127.0.0.1:14550 (listen)   udpin:// (same)
 //   udpout://192.168.1.10:14550 (send to)  tcp://127.0.0.1:5760 (client)
+//   tcpin://127.0.0.1:5760 (serve one client at a time, as SITL does: the simulated autopilot)
 #pragma once
 
 #include <memory>
@@ -11,7 +12,7 @@
 
 namespace orthonav::link {
 
-enum class ConnectionKind { kSerial, kUdpListen, kUdpOut, kTcp };
+enum class ConnectionKind { kSerial, kUdpListen, kUdpOut, kTcp, kTcpListen };
 
 struct ConnectionSpec {
   ConnectionKind kind = ConnectionKind::kSerial;

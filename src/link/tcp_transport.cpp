@@ -13,10 +13,39 @@ namespace orthonav::link {
 
 TcpTransport::TcpTransport(TcpConfig cfg) : cfg_(std::move(cfg)) {}
 
-std::string TcpTransport::describe() const { return "tcp " + cfg_.host + ":" + std::to_string(cfg_.port); }
+std::string TcpTransport::describe() const {
+  return (cfg_.listen ? "tcp server " : "tcp ") + cfg_.host + ":" + std::to_string(cfg_.port);
+}
+
+std::string TcpTransport::accept_client() {
+  const std::string where = cfg_.host + ":" + std::to_string(cfg_.port);
+  if (!listen_fd_.valid()) {
+    sockaddr_storage addr{};
+    socklen_t len = 0;
+    if (auto err = resolve(cfg_.host, cfg_.port, SOCK_STREAM, addr, len); !err.empty()) return err;
+    detail::UniqueFd fd(::socket(addr.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0));
+    if (!fd.valid()) return "socket: " + detail::errno_text(errno);
+    const int one = 1;
+    ::setsockopt(fd.get(), SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+    if (::bind(fd.get(), reinterpret_cast<sockaddr*>(&addr), len) != 0)
+      return "cannot listen on " + where + ": " + detail::errno_text(errno) + " (is another program serving it?)";
+    if (::listen(fd.get(), 1) != 0) return "cannot listen on " + where + ": " + detail::errno_text(errno);
+    listen_fd_ = std::move(fd);
+  }
+  pollfd p{listen_fd_.get(), POLLIN, 0};
+  if (::poll(&p, 1, cfg_.connect_timeout_ms) <= 0) return "no client connected to " + where + " yet";
+  detail::UniqueFd client(::accept4(listen_fd_.get(), nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC));
+  if (!client.valid()) return "accept on " + where + ": " + detail::errno_text(errno);
+  const int one = 1;
+  ::setsockopt(client.get(), IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  fd_ = std::move(client);
+  writer_.clear();
+  return {};
+}
 
 std::string TcpTransport::open() {
   close();
+  if (cfg_.listen) return accept_client();
   sockaddr_storage addr{};
   socklen_t len = 0;
   if (auto err = resolve(cfg_.host, cfg_.port, SOCK_STREAM, addr, len); !err.empty()) return err;

@@ -1,5 +1,6 @@
-// TCP client transport (ArduPilot SITL's tcp:5760, a telemetry bridge). Connects with a timeout,
-// TCP_NODELAY so small frames are not held back; a closed or reset connection reads as kClosed.
+// TCP transport: a client (ArduPilot SITL's tcp:5760, a telemetry bridge) that connects with a
+// timeout, or a server that accepts one client at a time (the simulated autopilot). TCP_NODELAY so
+// small frames are not held back; a closed or reset connection reads as kClosed.
 #pragma once
 
 #include <string>
@@ -12,7 +13,8 @@ namespace orthonav::link {
 struct TcpConfig {
   std::string host;
   int port = 0;
-  int connect_timeout_ms = 2000;
+  int connect_timeout_ms = 2000;  // listen: how long one open() waits for a client
+  bool listen = false;            // serve host:port and take one client at a time
 };
 
 class TcpTransport final : public Transport {
@@ -29,7 +31,9 @@ class TcpTransport final : public Transport {
 
  private:
   TcpConfig cfg_;
+  std::string accept_client();
   detail::UniqueFd fd_;
+  detail::UniqueFd listen_fd_;
   detail::StreamWriter writer_{true};
 };
 

@@ -1,6 +1,7 @@
 #include "pipeline/nav_pipeline.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 #include "geo/attitude.hpp"
@@ -23,7 +24,18 @@ NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapS
       matcher_(config_.matcher),
       keyframes_(config_.keyframes),
       reloc_(config_.reloc, map_.get()),
-      heading_(config_.heading) {}
+      heading_(config_.heading) {
+  if (config_.async_matching && map_) worker_ = std::make_unique<vision::MatchWorker>(matcher_, *map_, config_.match_queue);
+}
+
+void NavPipeline::poll(double t_s) { deliver_due_fixes(t_s); }
+
+std::size_t NavPipeline::matches_in_flight() const { return worker_ ? in_flight_.size() : pending_.size(); }
+
+int NavPipeline::sat_match_state() const {
+  if (!map_) return 0;
+  return reloc_.searching() ? 2 : 1;
+}
 
 double NavPipeline::height_agl_m(double t_s) {
   if (!config_.dem) return altitude_->alt_m - config_.ground_elevation_m;
@@ -115,6 +127,7 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
   const auto prediction = filter_.estimate_at(frame.t_s);
   const Eigen::Matrix2d cov_ne = filter_.filter().covariance().topLeftCorner<2, 2>();
   const auto plan = reloc_.plan_keyframe(frame.t_s, {prediction.position.lat_deg, prediction.position.lon_deg}, cov_ne);
+  const double heading_off = config_.correct_heading ? heading_.offset_rad() : 0.0;
   for (const auto& region : plan.regions) {
     vision::MatchRequest req;
     req.t_frame_s = frame.t_s;
@@ -127,29 +140,24 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
     req.predicted_cov_ne_m2 = cov_ne;
     req.search_radius_override_m = region.radius_m;
     ++stats_.matches_tried;
+    const RequestMeta meta{frame.t_s, plan.id, region.center, region.offset_m, heading_off};
+    if (worker_) {
+      const std::uint64_t id = next_job_id_++;
+      in_flight_[id] = meta;
+      worker_->submit({id, std::move(req)});  // a job it drops comes back from poll() as dropped
+      continue;
+    }
     vision::SatelliteFix fix = matcher_.match(req, *map_);
-    stats_.match_ms_total += fix.diag.ms_total;
-    stats_.match_ms_max = std::max(stats_.match_ms_max, fix.diag.ms_total);
-    MatchAttempt a;
-    a.t_frame_s = frame.t_s;
-    a.searched_around = region.center;
-    a.region_offset_m = region.offset_m;
-    const double heading_off = config_.correct_heading ? heading_.offset_rad() : 0.0;
-    a.heading_offset_deg = heading_off * 180.0 / std::numbers::pi;
-    a.ok = fix.ok;
-    a.reason = fix.reason;
-    a.position = fix.position;
-    a.sigma_m = fix.ok ? std::sqrt(fix.cov_ne_m2.trace()) : 0.0;
-    a.diag = fix.diag;
+    const std::size_t idx = record_attempt(meta, fix);
     if (config_.shadow_matcher && !plan.searching) {
       const vision::SatelliteFix shadow = config_.shadow_matcher->match(req, *map_);
+      MatchAttempt& a = attempts_[idx];
       a.shadow_run = true;
       a.shadow_ok = shadow.ok;
       a.shadow_position = shadow.position;
       a.shadow_ms = shadow.diag.ms_total;
     }
-    attempts_.push_back(a);
-    pending_.push_back({frame.t_s + config_.match_latency_s, plan.id, attempts_.size() - 1, heading_off, std::move(fix)});
+    pending_.push_back({frame.t_s + config_.match_latency_s, meta, idx, std::move(fix)});
   }
   if (plan.regions.empty()) reloc_.on_result(plan.id, false, frame.t_s);
 }
@@ -196,51 +204,107 @@ std::optional<vision::SatelliteFix> NavPipeline::vote(const MatchAttempt& a) {
   return fix;
 }
 
+std::size_t NavPipeline::record_attempt(const RequestMeta& m, const vision::SatelliteFix& fix) {
+  stats_.match_ms_total += fix.diag.ms_total;
+  stats_.match_ms_max = std::max(stats_.match_ms_max, fix.diag.ms_total);
+  MatchAttempt a;
+  a.t_frame_s = m.t_frame_s;
+  a.searched_around = m.searched_around;
+  a.region_offset_m = m.region_offset_m;
+  a.heading_offset_deg = m.heading_offset_rad * 180.0 / std::numbers::pi;
+  a.ok = fix.ok;
+  a.reason = fix.reason;
+  a.position = fix.position;
+  a.sigma_m = fix.ok ? std::sqrt(fix.cov_ne_m2.trace()) : 0.0;
+  a.diag = fix.diag;
+  attempts_.push_back(a);
+  return attempts_.size() - 1;
+}
+
+void NavPipeline::handle_result(const RequestMeta& m, std::size_t attempt, vision::SatelliteFix fix, double t_s) {
+  bool fused = false;
+  if (!fix.ok) {
+    if (auto voted = vote(attempts_[attempt])) {
+      ++stats_.voted_fixes;
+      MatchAttempt& a = attempts_[attempt];
+      a.voted = true;
+      a.position = voted->position;
+      a.sigma_m = std::sqrt(voted->cov_ne_m2.trace());
+      fix = std::move(*voted);  // fused below like any fix (gate included); no heading update
+      fix.diag.rotation_deg = std::nan("");
+    }
+  } else {
+    candidates_.clear();
+  }
+  if (fix.ok) {
+    ++stats_.matches_ok;
+    const auto outcome = filter_.on_sat_fix({fix.t_frame_s, fix.position, fix.cov_ne_m2});
+    fused = accepted(outcome);
+    fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
+    attempts_[attempt].fused = fused;
+    // A fused fix measured the autopilot's yaw error: the request carried the correction, the
+    // matcher found the rotation left (map vs frame, the negative of the remaining yaw error).
+    if (fused && config_.correct_heading && std::isfinite(fix.diag.rotation_deg) &&
+        heading_.update(fix.t_frame_s, m.heading_offset_rad - fix.diag.rotation_deg * std::numbers::pi / 180.0,
+                        config_.matcher_yaw_sigma_rad))
+      ++stats_.heading_updates;
+    if (!fused) {
+      char text[96];
+      std::snprintf(text, sizeof text, "fix at t=%.1f s rejected: %s", fix.t_frame_s, to_string(outcome));
+      events_.push_back({PipelineEvent::Kind::kFixRejected, t_s, text});
+    }
+  }
+  reloc_.on_result(m.keyframe_id, fused, t_s);
+}
+
 void NavPipeline::deliver_due_fixes(double t_s) {
+  if (worker_) {
+    for (vision::MatchOutcome& o : worker_->poll()) {
+      const auto it = in_flight_.find(o.id);
+      if (it == in_flight_.end()) continue;
+      const RequestMeta meta = it->second;
+      in_flight_.erase(it);
+      if (o.dropped) {
+        ++stats_.matches_dropped;
+        reloc_.on_result(meta.keyframe_id, false, t_s);
+        continue;
+      }
+      const std::size_t idx = record_attempt(meta, o.fix);
+      handle_result(meta, idx, std::move(o.fix), t_s);
+    }
+  }
   while (!pending_.empty() && pending_.front().deliver_at_s <= t_s) {
     PendingFix p = std::move(pending_.front());
     pending_.pop_front();
-    bool fused = false;
-    if (!p.fix.ok) {
-      if (auto voted = vote(attempts_[p.attempt])) {
-        ++stats_.voted_fixes;
-        MatchAttempt& a = attempts_[p.attempt];
-        a.voted = true;
-        a.position = voted->position;
-        a.sigma_m = std::sqrt(voted->cov_ne_m2.trace());
-        p.fix = std::move(*voted);  // fused below like any fix (gate included); no heading update
-        p.fix.diag.rotation_deg = std::nan("");
-      }
-    } else {
-      candidates_.clear();
-    }
-    if (p.fix.ok) {
-      ++stats_.matches_ok;
-      const auto outcome = filter_.on_sat_fix({p.fix.t_frame_s, p.fix.position, p.fix.cov_ne_m2});
-      fused = accepted(outcome);
-      fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
-      attempts_[p.attempt].fused = fused;
-      // A fused fix measured the autopilot's yaw error: the request carried the correction, the
-      // matcher found the rotation left (map vs frame, the negative of the remaining yaw error).
-      if (fused && config_.correct_heading && std::isfinite(p.fix.diag.rotation_deg) &&
-          heading_.update(p.fix.t_frame_s, p.heading_offset_rad - p.fix.diag.rotation_deg * std::numbers::pi / 180.0,
-                          config_.matcher_yaw_sigma_rad))
-        ++stats_.heading_updates;
-      if (!fused) events_.push_back("fix at t=" + std::to_string(p.fix.t_frame_s) + " rejected: " + to_string(outcome));
-    }
-    reloc_.on_result(p.keyframe_id, fused, t_s);
+    handle_result(p.meta, p.attempt, std::move(p.fix), t_s);
   }
   for (const auto& e : reloc_.take_events()) {
     if (e.kind == vision::RelocEvent::Kind::kRelocalizationRequest) ++stats_.relocalization_requests;
     if (e.kind == vision::RelocEvent::Kind::kSearchStarted) searches_.push_back({e.t_s, std::nan(""), e.text});
     if (e.kind == vision::RelocEvent::Kind::kReanchored && !searches_.empty() && std::isnan(searches_.back().reanchored_s))
       searches_.back().reanchored_s = e.t_s;
-    events_.push_back(std::string(vision::to_string(e.kind)) + ": " + e.text);
+    using K = vision::RelocEvent::Kind;
+    const PipelineEvent::Kind kind = e.kind == K::kSearchStarted           ? PipelineEvent::Kind::kSearchStarted
+                                     : e.kind == K::kRelocalizationRequest ? PipelineEvent::Kind::kRelocalizationRequest
+                                     : e.kind == K::kReanchored            ? PipelineEvent::Kind::kReanchored
+                                                                           : PipelineEvent::Kind::kHintReceived;
+    events_.push_back({kind, e.t_s, e.text});
   }
 }
 
-std::vector<std::string> NavPipeline::take_events() {
-  std::vector<std::string> out;
+const char* to_string(PipelineEvent::Kind k) {
+  switch (k) {
+    case PipelineEvent::Kind::kSearchStarted: return "search_started";
+    case PipelineEvent::Kind::kRelocalizationRequest: return "relocalization_request";
+    case PipelineEvent::Kind::kReanchored: return "reanchored";
+    case PipelineEvent::Kind::kHintReceived: return "hint_received";
+    case PipelineEvent::Kind::kFixRejected: return "fix_rejected";
+  }
+  return "?";
+}
+
+std::vector<PipelineEvent> NavPipeline::take_events() {
+  std::vector<PipelineEvent> out;
   out.swap(events_);
   return out;
 }

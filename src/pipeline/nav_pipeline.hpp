@@ -7,6 +7,7 @@
 
 #include <deque>
 #include <limits>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -19,6 +20,7 @@
 #include "maps/map_source.hpp"
 #include "vision/cpu_matcher.hpp"
 #include "vision/keyframe_policy.hpp"
+#include "vision/match_worker.hpp"
 #include "vision/relocalization.hpp"
 #include "vision/visual_odometry.hpp"
 
@@ -65,6 +67,11 @@ struct PipelineConfig {
   // Optional yardstick: run this matcher too on every normal-mode keyframe (same request), record
   // its result beside the real one and never fuse it (replay --compare-naive).
   std::shared_ptr<vision::SatelliteMatcher> shadow_matcher;
+  // Flight: matches run on a MatchWorker thread (bounded queue, oldest dropped) and each result is
+  // fused, at its frame time, as soon as poll() or the next frame sees it. Replay keeps this false:
+  // matching in line, results delivered match_latency_s after their frame, bit-deterministic.
+  bool async_matching = false;
+  std::size_t match_queue = 3;
 };
 
 struct PipelineStats {
@@ -77,6 +84,7 @@ struct PipelineStats {
   long heading_updates = 0;
   long voted_fixes = 0;  // fixes from agreeing weak peaks (included in fixes_fused/rejected)
   long dem_misses = 0;  // frames where the DEM had no height under the prediction
+  long matches_dropped = 0;  // async: pushed out of the worker's queue by newer keyframes
   double vo_ms_total = 0.0, vo_ms_max = 0.0;
   double match_ms_total = 0.0, match_ms_max = 0.0;
 };
@@ -110,6 +118,16 @@ struct MatchAttempt {
   double shadow_ms = 0.0;
 };
 
+// What the pipeline tells the operator about: re-localization (its search, the request for a hint,
+// re-anchoring, a hint taken) and satellite fixes the filter refused.
+struct PipelineEvent {
+  enum class Kind { kSearchStarted, kRelocalizationRequest, kReanchored, kHintReceived, kFixRejected };
+  Kind kind = Kind::kSearchStarted;
+  double t_s = 0.0;
+  std::string text;  // short, STATUSTEXT-sized
+};
+const char* to_string(PipelineEvent::Kind k);
+
 class NavPipeline final : public estimation::Estimator {
  public:
   // map may be null: the pipeline then runs IMU + VO only.
@@ -125,22 +143,42 @@ class NavPipeline final : public estimation::Estimator {
 
   // Operator re-localization hint (MAV_CMD_USER_1).
   void on_hint(double t_s, const geo::LatLon& hint);
+  // Fuses the satellite fixes that are ready (async: finished on the worker; in line: due by t_s).
+  // on_frame does this too; the live service also calls it between frames so fixes land early.
+  void poll(double t_s);
+
+  // Thread-safe: what GPS_INPUT says at t_s (the filter's output predictor).
+  estimation::eskf::GpsOutputSnapshot gps_output(double t_s) const { return filter_.gps_output(t_s); }
+  // L5 sat_match: 0 inactive (no map), 1 matching, 2 failed (re-localization search under way).
+  int sat_match_state() const;
+  const estimation::EskfEstimator& filter() const { return filter_; }
+  // Matches submitted or running (async) / waiting for delivery (in line).
+  std::size_t matches_in_flight() const;
 
   const PipelineStats& stats() const { return stats_; }
   const std::vector<MatchAttempt>& match_attempts() const { return attempts_; }
   const std::vector<SearchSpan>& searches() const { return searches_; }
-  // Human-readable events (re-localization requests, re-anchoring, rejected fixes) since last call.
-  std::vector<std::string> take_events();
+  // Events (re-localization requests, re-anchoring, rejected fixes) since the last call.
+  std::vector<PipelineEvent> take_events();
 
  private:
+  // What a match request was for, kept until its result is fused.
+  struct RequestMeta {
+    double t_frame_s = 0.0;
+    std::uint64_t keyframe_id = 0;
+    geo::LatLon searched_around;
+    double region_offset_m = 0.0;
+    double heading_offset_rad = 0.0;  // the correction the request's yaw carried
+  };
   struct PendingFix {
     double deliver_at_s;
-    std::uint64_t keyframe_id;
+    RequestMeta meta;
     std::size_t attempt;  // index into attempts_
-    double heading_offset_rad;  // the correction the request's yaw carried
     vision::SatelliteFix fix;
   };
   void deliver_due_fixes(double t_s);
+  std::size_t record_attempt(const RequestMeta& m, const vision::SatelliteFix& fix);
+  void handle_result(const RequestMeta& m, std::size_t attempt, vision::SatelliteFix fix, double t_s);
   void maybe_match(const estimation::FrameInput& frame, bool vo_lost);
   // The autopilot attitude with the estimated heading offset removed.
   geo::EulerRad corrected_attitude() const;
@@ -169,9 +207,13 @@ class NavPipeline final : public estimation::Estimator {
   std::deque<WeakCandidate> candidates_;
   // A weak candidate of a failed match; returns a voted fix when the last `votes` agree.
   std::optional<vision::SatelliteFix> vote(const MatchAttempt& a);
-  std::vector<std::string> events_;
+  std::vector<PipelineEvent> events_;
   PipelineStats stats_;
   std::int64_t frame_index_ = 0;
+  std::map<std::uint64_t, RequestMeta> in_flight_;  // async jobs by id
+  std::uint64_t next_job_id_ = 0;
+  // Last: destroyed first, while the matcher and map it uses still exist.
+  std::unique_ptr<vision::MatchWorker> worker_;
 };
 
 }  // namespace orthonav::pipeline

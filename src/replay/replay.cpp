@@ -261,7 +261,7 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
     const auto& st = nav->stats();
     run_result.timings.stages.push_back({"vo", st.vo_ms_total, st.frames, st.vo_ms_max});
     run_result.timings.stages.push_back({"match", st.match_ms_total, st.matches_tried, st.match_ms_max});
-    for (const auto& e : nav->take_events()) spdlog::debug("pipeline: {}", e);
+    for (const auto& e : nav->take_events()) spdlog::debug("pipeline: {}: {}", pipeline::to_string(e.kind), e.text);
     if (st.dem_misses > 0)
       spdlog::warn("the DEM had no height under {} positions: flat ground_elevation_m used there", st.dem_misses);
   }

@@ -60,35 +60,51 @@ Eigen::Vector3d normal3(Rng& rng, double sigma) { return {rng.normal(sigma), rng
 
 }  // namespace
 
+struct ImuErrorGenerator::Impl {
+  Impl(const ImuNoiseModel& m, uint64_t seed, double dt)
+      : rng(seed),
+        e{normal3(rng, m.gyro_turn_on_bias_sigma_radps), normal3(rng, m.accel_turn_on_bias_sigma_mps2),
+          Eigen::Vector3d::Ones() + normal3(rng, m.gyro_scale_factor_sigma),
+          Eigen::Vector3d::Ones() + normal3(rng, m.accel_scale_factor_sigma)},
+        gyro_bias(m.gyro_bias_instability_radps, m.gyro_bias_correlation_time_s, dt, rng),
+        accel_bias(m.accel_bias_instability_mps2, m.accel_bias_correlation_time_s, dt, rng),
+        // Discrete white noise of a held sample: sigma = density * sqrt(rate).
+        gyro_sigma(m.gyro_noise_density_radps_per_rthz * std::sqrt(1.0 / dt)),
+        accel_sigma(m.accel_noise_density_mps2_per_rthz * std::sqrt(1.0 / dt)) {}
+  Rng rng;  // first: the members below draw from it in declaration order
+  ImuErrors e;
+  GaussMarkov3 gyro_bias, accel_bias;
+  double gyro_sigma, accel_sigma;
+};
+
+ImuErrorGenerator::ImuErrorGenerator(const ImuNoiseModel& model, uint64_t seed, double dt_s) {
+  if (!(dt_s > 0.0) || !std::isfinite(dt_s)) throw SimError("IMU samples must have increasing timestamps");
+  impl_ = std::make_unique<Impl>(model, seed, dt_s);
+}
+ImuErrorGenerator::~ImuErrorGenerator() = default;
+
+dataset::ImuSample ImuErrorGenerator::apply(const dataset::ImuSample& exact) {
+  Impl& m = *impl_;
+  dataset::ImuSample out;
+  out.t_s = exact.t_s;
+  out.gyro_radps = m.e.gyro_scale.cwiseProduct(exact.gyro_radps) + m.e.gyro_turn_on_bias_radps + m.gyro_bias.value() +
+                   normal3(m.rng, m.gyro_sigma);
+  out.accel_mps2 = m.e.accel_scale.cwiseProduct(exact.accel_mps2) + m.e.accel_turn_on_bias_mps2 +
+                   m.accel_bias.value() + normal3(m.rng, m.accel_sigma);
+  m.gyro_bias.step(m.rng);
+  m.accel_bias.step(m.rng);
+  return out;
+}
+
+const ImuErrors& ImuErrorGenerator::errors() const { return impl_->e; }
+
 std::vector<dataset::ImuSample> add_imu_errors(const std::vector<dataset::ImuSample>& exact, const ImuNoiseModel& m,
                                                uint64_t seed, ImuErrors* realised) {
   if (exact.size() < 2) return exact;
-  const double dt = exact[1].t_s - exact[0].t_s;
-  if (!(dt > 0.0)) throw SimError("IMU samples must have increasing timestamps");
-  const double rate = 1.0 / dt;
-  Rng rng(seed);
-  ImuErrors e;
-  e.gyro_turn_on_bias_radps = normal3(rng, m.gyro_turn_on_bias_sigma_radps);
-  e.accel_turn_on_bias_mps2 = normal3(rng, m.accel_turn_on_bias_sigma_mps2);
-  e.gyro_scale = Eigen::Vector3d::Ones() + normal3(rng, m.gyro_scale_factor_sigma);
-  e.accel_scale = Eigen::Vector3d::Ones() + normal3(rng, m.accel_scale_factor_sigma);
-  GaussMarkov3 gyro_bias(m.gyro_bias_instability_radps, m.gyro_bias_correlation_time_s, dt, rng);
-  GaussMarkov3 accel_bias(m.accel_bias_instability_mps2, m.accel_bias_correlation_time_s, dt, rng);
-  // Discrete white noise of a held sample: sigma = density * sqrt(rate).
-  const double gyro_sigma = m.gyro_noise_density_radps_per_rthz * std::sqrt(rate);
-  const double accel_sigma = m.accel_noise_density_mps2_per_rthz * std::sqrt(rate);
-
+  ImuErrorGenerator gen(m, seed, exact[1].t_s - exact[0].t_s);
   std::vector<dataset::ImuSample> out(exact.size());
-  for (size_t k = 0; k < exact.size(); ++k) {
-    out[k].t_s = exact[k].t_s;
-    out[k].gyro_radps = e.gyro_scale.cwiseProduct(exact[k].gyro_radps) + e.gyro_turn_on_bias_radps +
-                        gyro_bias.value() + normal3(rng, gyro_sigma);
-    out[k].accel_mps2 = e.accel_scale.cwiseProduct(exact[k].accel_mps2) + e.accel_turn_on_bias_mps2 +
-                        accel_bias.value() + normal3(rng, accel_sigma);
-    gyro_bias.step(rng);
-    accel_bias.step(rng);
-  }
-  if (realised) *realised = e;
+  for (size_t k = 0; k < exact.size(); ++k) out[k] = gen.apply(exact[k]);
+  if (realised) *realised = gen.errors();
   return out;
 }
 

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "dataset/dataset.hpp"
@@ -57,6 +58,21 @@ std::vector<dataset::ImuSample> exact_imu(const Trajectory& trajectory);
 // Adds the model's errors to an exact IMU sequence (uniform sample spacing assumed).
 std::vector<dataset::ImuSample> add_imu_errors(const std::vector<dataset::ImuSample>& exact, const ImuNoiseModel& model,
                                                uint64_t seed, ImuErrors* realised = nullptr);
+
+// The same errors one sample at a time (a live simulated autopilot); add_imu_errors is this over a
+// whole sequence, so both give identical samples for the same seed.
+class ImuErrorGenerator {
+ public:
+  // dt_s: the sample spacing. Throws SimError when it is not positive.
+  ImuErrorGenerator(const ImuNoiseModel& model, uint64_t seed, double dt_s);
+  ~ImuErrorGenerator();
+  dataset::ImuSample apply(const dataset::ImuSample& exact);
+  const ImuErrors& errors() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // What the autopilot reports beside each camera frame.
 struct TelemetryNoiseModel {

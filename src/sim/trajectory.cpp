@@ -205,82 +205,128 @@ double Trajectory::ground_distance_m() const {
   return d;
 }
 
-Trajectory fly(const std::vector<PlanItem>& plan, const FlightParams& params, double duration_s, double rate_hz) {
+namespace {
+
+void check_plan(const std::vector<PlanItem>& plan, double rate_hz) {
   if (plan.size() < 2) throw SimError("a flight plan needs at least two items (waypoints)");
-  if (!(duration_s > 0.0) || !std::isfinite(duration_s)) throw SimError("flight duration must be positive");
   if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) throw SimError("trajectory sample rate must be positive");
   for (const PlanItem& it : plan) {
     if (!it.ne_m.allFinite() || !std::isfinite(it.alt_agl_m) || it.alt_agl_m <= 0.0) {
       throw SimError("flight plan item with non-finite position or non-positive altitude above ground");
     }
   }
-  const AircraftLimits& lim = params.limits;
-  const double dt = 1.0 / rate_hz;
-  const long n_ticks = static_cast<long>(std::floor(duration_s * rate_hz + 1e-9)) + 2;
-  const double v_cmd = std::clamp(params.airspeed_command_mps, lim.min_airspeed_mps, lim.max_airspeed_mps);
+}
 
-  ModelState s;
-  s.p_ned_m = Eigen::Vector3d(plan[0].ne_m.x(), plan[0].ne_m.y(), params.ground_down_m - plan[0].alt_agl_m);
-  s.airspeed_mps = v_cmd;
+}  // namespace
+
+struct FlightModel::Impl {
+  Impl(std::vector<PlanItem> plan_in, const FlightParams& params_in, double rate_hz)
+      : plan(std::move(plan_in)), params(params_in), dt(1.0 / rate_hz), rate(rate_hz), guidance(plan, params.guidance) {}
+  std::vector<PlanItem> plan;  // Guidance keeps a reference: owned here, never resized
+  FlightParams params;
+  double dt, rate;
+  double v_cmd = 0.0;
+  long k = 0;
+  ModelState s{};
+  Eigen::Vector3d v = Eigen::Vector3d::Zero();
+  Guidance guidance;
+};
+
+FlightModel::FlightModel(std::vector<PlanItem> plan, const FlightParams& params, double rate_hz) {
+  check_plan(plan, rate_hz);
+  impl_ = std::make_unique<Impl>(std::move(plan), params, rate_hz);
+  Impl& m = *impl_;
+  const AircraftLimits& lim = m.params.limits;
+  m.v_cmd = std::clamp(m.params.airspeed_command_mps, lim.min_airspeed_mps, lim.max_airspeed_mps);
+  ModelState& s = m.s;
+  s.p_ned_m = Eigen::Vector3d(m.plan[0].ne_m.x(), m.plan[0].ne_m.y(), m.params.ground_down_m - m.plan[0].alt_agl_m);
+  s.airspeed_mps = m.v_cmd;
   s.bank_rad = 0.0;
   s.flight_path_rad = 0.0;
   {
     // Heading that puts the ground track on the first leg (wind triangle).
-    const Eigen::Vector2d to = plan[1].ne_m - plan[0].ne_m;
+    const Eigen::Vector2d to = m.plan[1].ne_m - m.plan[0].ne_m;
     const double course = to.norm() > 1e-6 ? std::atan2(to.y(), to.x()) : 0.0;
-    const Eigen::Vector3d w = params.wind.wind_ned_mps(0.0);
+    const Eigen::Vector3d w = m.params.wind.wind_ned_mps(0.0);
     const double w_cross = -w.x() * std::sin(course) + w.y() * std::cos(course);
     s.heading_rad = course - std::asin(std::clamp(w_cross / s.airspeed_mps, -0.9, 0.9));
   }
+  m.v = air_velocity_ned(s) + m.params.wind.wind_ned_mps(0.0);
+}
 
-  Guidance guidance(plan, params.guidance);
+FlightModel::~FlightModel() = default;
+FlightModel::FlightModel(FlightModel&&) noexcept = default;
+FlightModel& FlightModel::operator=(FlightModel&&) noexcept = default;
+
+double FlightModel::dt_s() const { return impl_->dt; }
+
+TruthState FlightModel::state() const {
+  const Impl& m = *impl_;
+  const ModelState& s = m.s;
+  TruthState ts;
+  ts.t_s = static_cast<double>(m.k) / m.rate;
+  ts.p_ned_m = s.p_ned_m;
+  ts.v_ned_mps = m.v;
+  ts.q_body_to_ned = attitude_from_flight_angles(s.heading_rad, s.flight_path_rad, s.bank_rad, alpha_rad(s, m.params.limits));
+  ts.airspeed_mps = s.airspeed_mps;
+  ts.bank_rad = s.bank_rad;
+  ts.heading_rad = s.heading_rad;
+  ts.flight_path_rad = s.flight_path_rad;
+  ts.plan_index = m.guidance.target();
+  return ts;
+}
+
+void FlightModel::step() { step(impl_->s.p_ned_m.head<2>(), impl_->v.head<2>()); }
+
+void FlightModel::step(const Eigen::Vector2d& guide_ne_m, const Eigen::Vector2d& guide_v_ne_mps) {
+  Impl& m = *impl_;
+  ModelState& s = m.s;
+  const AircraftLimits& lim = m.params.limits;
+  const double dt = m.dt;
+  const double t = static_cast<double>(m.k) / m.rate;
+  const Eigen::Vector3d wind = m.params.wind.wind_ned_mps(t);
+  const Commands cmd = m.guidance.update(guide_ne_m, guide_v_ne_mps);
+
+  // Airspeed: first-order with an acceleration limit.
+  s.airspeed_mps += dt * std::clamp((m.v_cmd - s.airspeed_mps) / lim.airspeed_time_constant_s,
+                                    -lim.max_longitudinal_accel_mps2, lim.max_longitudinal_accel_mps2);
+  // Bank: first-order, roll-rate limited, hard bank limit.
+  const double bank_cmd = std::clamp(cmd.bank_rad, -lim.max_bank_rad, lim.max_bank_rad);
+  const double roll_rate = std::clamp((bank_cmd - s.bank_rad) / lim.bank_time_constant_s, -lim.max_roll_rate_radps,
+                                      lim.max_roll_rate_radps);
+  const double bank_before = s.bank_rad;
+  s.bank_rad = std::clamp(s.bank_rad + dt * roll_rate, -lim.max_bank_rad, lim.max_bank_rad);
+  // Coordinated turn (trapezoidal in bank so the heading rate follows the bank smoothly).
+  const double tan_bank = 0.5 * (std::tan(bank_before) + std::tan(s.bank_rad));
+  s.heading_rad = geo::wrap_pi(s.heading_rad + dt * kGravityMps2 * tan_bank / s.airspeed_mps);
+  // Altitude hold through the flight-path angle; the vertical wind is compensated.
+  const double alt_agl = m.params.ground_down_m - s.p_ned_m.z();
+  const double climb_cmd = std::clamp(m.params.guidance.altitude_gain_per_s * (cmd.alt_agl_m - alt_agl),
+                                      -lim.max_climb_rate_mps, lim.max_climb_rate_mps);
+  const double sin_gamma_cmd = std::clamp((climb_cmd + wind.z()) / s.airspeed_mps, -0.3, 0.3);
+  s.flight_path_rad += dt * (std::asin(sin_gamma_cmd) - s.flight_path_rad) / lim.flight_path_time_constant_s;
+
+  // Exact-IMU contract: position from the velocity sequence with a_k = (v_{k+1} - v_k) / dt.
+  const Eigen::Vector3d v_next = air_velocity_ned(s) + m.params.wind.wind_ned_mps(static_cast<double>(m.k + 1) / m.rate);
+  const Eigen::Vector3d a = (v_next - m.v) / dt;
+  s.p_ned_m = s.p_ned_m + m.v * dt + 0.5 * a * dt * dt;
+  m.v = v_next;
+  ++m.k;
+}
+
+Trajectory fly(const std::vector<PlanItem>& plan, const FlightParams& params, double duration_s, double rate_hz) {
+  check_plan(plan, rate_hz);
+  if (!(duration_s > 0.0) || !std::isfinite(duration_s)) throw SimError("flight duration must be positive");
+  const long n_ticks = static_cast<long>(std::floor(duration_s * rate_hz + 1e-9)) + 2;
+  FlightModel model(plan, params, rate_hz);
   std::vector<TruthState> out;
   out.reserve(static_cast<size_t>(n_ticks));
-  Eigen::Vector3d v = air_velocity_ned(s) + params.wind.wind_ned_mps(0.0);
   for (long k = 0; k < n_ticks; ++k) {
-    const double t = static_cast<double>(k) / rate_hz;
-    TruthState ts;
-    ts.t_s = t;
-    ts.p_ned_m = s.p_ned_m;
-    ts.v_ned_mps = v;
-    ts.q_body_to_ned = attitude_from_flight_angles(s.heading_rad, s.flight_path_rad, s.bank_rad, alpha_rad(s, lim));
-    ts.airspeed_mps = s.airspeed_mps;
-    ts.bank_rad = s.bank_rad;
-    ts.heading_rad = s.heading_rad;
-    ts.flight_path_rad = s.flight_path_rad;
-    ts.plan_index = guidance.target();
-    out.push_back(ts);
+    out.push_back(model.state());
     if (k + 1 == n_ticks) break;
-
-    const Eigen::Vector3d wind = params.wind.wind_ned_mps(t);
-    const Commands cmd = guidance.update(s.p_ned_m.head<2>(), v.head<2>());
-
-    // Airspeed: first-order with an acceleration limit.
-    s.airspeed_mps += dt * std::clamp((v_cmd - s.airspeed_mps) / lim.airspeed_time_constant_s,
-                                      -lim.max_longitudinal_accel_mps2, lim.max_longitudinal_accel_mps2);
-    // Bank: first-order, roll-rate limited, hard bank limit.
-    const double bank_cmd = std::clamp(cmd.bank_rad, -lim.max_bank_rad, lim.max_bank_rad);
-    const double roll_rate = std::clamp((bank_cmd - s.bank_rad) / lim.bank_time_constant_s, -lim.max_roll_rate_radps,
-                                        lim.max_roll_rate_radps);
-    const double bank_before = s.bank_rad;
-    s.bank_rad = std::clamp(s.bank_rad + dt * roll_rate, -lim.max_bank_rad, lim.max_bank_rad);
-    // Coordinated turn (trapezoidal in bank so the heading rate follows the bank smoothly).
-    const double tan_bank = 0.5 * (std::tan(bank_before) + std::tan(s.bank_rad));
-    s.heading_rad = geo::wrap_pi(s.heading_rad + dt * kGravityMps2 * tan_bank / s.airspeed_mps);
-    // Altitude hold through the flight-path angle; the vertical wind is compensated.
-    const double alt_agl = params.ground_down_m - s.p_ned_m.z();
-    const double climb_cmd = std::clamp(params.guidance.altitude_gain_per_s * (cmd.alt_agl_m - alt_agl),
-                                        -lim.max_climb_rate_mps, lim.max_climb_rate_mps);
-    const double sin_gamma_cmd = std::clamp((climb_cmd + wind.z()) / s.airspeed_mps, -0.3, 0.3);
-    s.flight_path_rad += dt * (std::asin(sin_gamma_cmd) - s.flight_path_rad) / lim.flight_path_time_constant_s;
-
-    // Exact-IMU contract: position from the velocity sequence with a_k = (v_{k+1} - v_k) / dt.
-    const Eigen::Vector3d v_next = air_velocity_ned(s) + params.wind.wind_ned_mps(static_cast<double>(k + 1) / rate_hz);
-    const Eigen::Vector3d a = (v_next - v) / dt;
-    s.p_ned_m = s.p_ned_m + v * dt + 0.5 * a * dt * dt;
-    v = v_next;
+    model.step();
   }
-  return Trajectory(std::move(out), dt);
+  return Trajectory(std::move(out), 1.0 / rate_hz);
 }
 
 }  // namespace orthonav::sim

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <numbers>
 #include <vector>
 
@@ -114,6 +115,30 @@ class Trajectory {
  private:
   std::vector<TruthState> states_;
   double dt_s_;
+};
+
+// The flight model stepped one tick at a time: guidance steers on the position and velocity it is
+// given (the truth for a simulated flight; an autopilot's own estimate in closed loop, so that
+// navigation errors move the aircraft). `fly` below is this model fed with its own truth.
+class FlightModel {
+ public:
+  // Throws SimError on a plan with fewer than two items or non-finite inputs.
+  FlightModel(std::vector<PlanItem> plan, const FlightParams& params, double rate_hz);
+  ~FlightModel();
+  FlightModel(FlightModel&&) noexcept;
+  FlightModel& operator=(FlightModel&&) noexcept;
+
+  // Truth at the current tick.
+  TruthState state() const;
+  // Advances one tick, steering on the truth.
+  void step();
+  // Advances one tick, steering on the given (perceived) horizontal position and velocity.
+  void step(const Eigen::Vector2d& guide_ne_m, const Eigen::Vector2d& guide_v_ne_mps);
+  double dt_s() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
 };
 
 // Flies `plan` from its first item (level, trimmed, heading toward the second item) for

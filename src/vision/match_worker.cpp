@@ -27,6 +27,14 @@ bool MatchWorker::submit(MatchJob job) {
     ++submitted_;
     if (queue_.size() >= capacity_) {
       // The oldest request is the least useful one: its fix would arrive latest relative to its frame.
+      // Reported back as a failed match, so whoever waits for its result (re-localization) moves on.
+      MatchOutcome gone;
+      gone.id = queue_.front().job.id;
+      gone.dropped = true;
+      gone.fix.t_frame_s = queue_.front().job.request.t_frame_s;
+      gone.fix.reason = NoFixReason::kBackendError;
+      gone.fix.detail = "dropped: the matcher was busy with newer keyframes";
+      done_.push_back(std::move(gone));
       queue_.pop_front();
       ++dropped_;
       kept_all = false;

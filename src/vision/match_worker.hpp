@@ -26,6 +26,7 @@ struct MatchOutcome {
   std::uint64_t id = 0;
   SatelliteFix fix;  // fix.t_frame_s = the request's frame time
   double queue_wait_ms = 0.0;
+  bool dropped = false;  // never matched: pushed out of the queue by a newer job (fix.ok is false)
 };
 
 class MatchWorker {

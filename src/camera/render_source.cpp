@@ -1,0 +1,128 @@
+// A camera for a simulated autopilot without Gazebo or a GPU: each frame is the product's own
+// renderer looking down from the true pose the simulator reports (SIM_STATE / SIMSTATE), through
+// the simulated sensor chain, stamped now. No fresh pose, no frame (the camera "stops").
+#include <chrono>
+#include <cmath>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+
+#include "camera/sources.hpp"
+#include "geo/attitude.hpp"
+#include "maps/geo_raster.hpp"
+#include "sim/appearance.hpp"
+#include "sim/camera.hpp"
+#include "sim/random.hpp"
+#include "sim/renderer.hpp"
+#include "sim/sensor.hpp"
+
+namespace orthonav::camera {
+
+namespace {
+
+constexpr double kMaxPoseAgeS = 0.5;
+
+class RenderSource final : public FrameSource {
+ public:
+  RenderSource(std::string path, double season, std::uint64_t seed, const SourceOptions& o)
+      : path_(std::move(path)), season_(season), seed_(seed), o_(o) {}
+  std::string describe() const override { return "render " + path_; }
+
+  std::string open() override {
+    if (raster_) return {};  // the imagery stays loaded across re-opens
+    try {
+      maps::GeoRaster r = maps::GeoRaster::open(path_);
+      if (season_ > 0.0) {
+        sim::SeasonParams sp;
+        sp.strength = season_;
+        sp.seed = sim::derive_seed(seed_, "season");
+        sp.gsd_m = r.native_gsd_m();
+        r = r.with_image(sim::apply_season(r.image(), r.valid_mask(), sp));
+      }
+      raster_.emplace(std::move(r));
+    } catch (const std::exception& e) {
+      return "render imagery: " + std::string(e.what());
+    }
+    const auto& cam = o_.config.model;
+    sensor_.emplace(sim::SensorParams{}, cv::Size(cam.width_px, cam.height_px), 6.0 * 3600.0,
+                    sim::derive_seed(seed_, "sensor"));
+    next_t_ = o_.clock();
+    return {};
+  }
+  void close() override {}
+
+  ReadResult read(CapturedFrame& out, int timeout_ms) override {
+    const double now0 = o_.clock();
+    if (next_t_ > now0) {
+      const double wait = std::min(next_t_ - now0, timeout_ms * 1e-3);
+      std::this_thread::sleep_for(std::chrono::duration<double>(wait));
+      if (o_.clock() < next_t_) return {ReadStatus::kTimeout, {}};
+    }
+    const double now = o_.clock();
+    next_t_ = std::max(next_t_ + 1.0 / o_.config.rate_hz, now);
+    const std::optional<SimPose> pose = o_.pose ? o_.pose() : std::nullopt;
+    if (!pose || !pose->has_alt || now - pose->t_s > kMaxPoseAgeS) return {ReadStatus::kTimeout, {}};
+    if (!frame_) frame_.emplace(geo::LatLonAlt{pose->lat_deg, pose->lon_deg, o_.ground_elevation_m});
+    // The pose arrived a little before now: carry it forward with its velocity.
+    const double dt = now - pose->t_s;
+    Eigen::Vector3d p = frame_->to_ned({pose->lat_deg, pose->lon_deg, pose->alt_msl_m});
+    if (pose->has_velocity) p += dt * Eigen::Vector3d(pose->v_ned_mps[0], pose->v_ned_mps[1], pose->v_ned_mps[2]);
+    const Eigen::Quaterniond q = geo::quat_from_euler({pose->roll_rad, pose->pitch_rad, pose->yaw_rad});
+    const auto& cam = o_.config.model;
+    if (!renderer_) renderer_.emplace(*raster_, *frame_, cam, 0.0, 16);
+    cv::Mat radiance;
+    if (pose->in_cloud) {
+      radiance = sensor_->cloud_radiance(static_cast<int>(seq_));
+    } else {
+      radiance = renderer_->render(sim::camera_pose(cam, p, q)).radiance_bgr;
+    }
+    out.image = sensor_->expose(radiance, now - t_first(now), Eigen::Vector2d::Zero(), static_cast<int>(seq_));
+    out.t_s = now;
+    out.seq = ++seq_;
+    return {};
+  }
+
+ private:
+  double t_first(double now) {
+    if (!t_first_) t_first_ = now;
+    return *t_first_;
+  }
+  std::string path_;
+  double season_;
+  std::uint64_t seed_;
+  SourceOptions o_;
+  std::optional<maps::GeoRaster> raster_;
+  std::optional<geo::LocalFrame> frame_;
+  std::optional<sim::Renderer> renderer_;
+  std::optional<sim::SensorModel> sensor_;
+  std::optional<double> t_first_;
+  double next_t_ = 0.0;
+  std::uint64_t seq_ = 0;
+};
+
+}  // namespace
+
+std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const SourceOptions& o) {
+  std::stringstream ss(arg);
+  std::string path, part;
+  std::getline(ss, path, ',');
+  double season = 0.0;
+  std::uint64_t seed = 1;
+  while (std::getline(ss, part, ',')) {
+    try {
+      if (part.starts_with("season=")) season = std::stod(part.substr(7));
+      else if (part.starts_with("seed=")) seed = std::stoull(part.substr(5));
+      else throw std::invalid_argument(part);
+    } catch (const std::exception&) {
+      throw std::invalid_argument("camera 'render:" + arg + "': expected render:IMAGERY[,season=S][,seed=N], not '" + part + "'");
+    }
+  }
+  if (path.empty()) throw std::invalid_argument("camera 'render:': give the imagery to render from (render:IMAGERY)");
+  if (!(season >= 0.0 && season <= 1.5)) throw std::invalid_argument("camera render: season must be 0..1.5");
+  return std::make_unique<RenderSource>(path, season, seed, o);
+}
+
+}  // namespace orthonav::camera
