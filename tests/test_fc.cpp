@@ -29,7 +29,7 @@
 #include "fc/stream_requests.hpp"
 #include "link/udp_transport.hpp"
 #include "mavlink/parser.hpp"
-#include "service/nav_policy.hpp"
+#include "service/gps_mapping.hpp"
 
 using namespace orthonav;
 using namespace orthonav::fc;
@@ -457,8 +457,12 @@ TEST(FcIngest, ConvertsUnitsPrefersHighresAndDropsBrokenSamples) {
   std::vector<AttitudeSample> att;
   std::vector<AltitudeSample> alt;
   std::vector<AutopilotFix> fixes;
-  SensorIngest ing({[&](const ImuSample& s) { imu.push_back(s); }, [&](const AttitudeSample& s) { att.push_back(s); },
-                    [&](const AltitudeSample& s) { alt.push_back(s); }, [&](const AutopilotFix& f) { fixes.push_back(f); }});
+  IngestCallbacks cb;
+  cb.on_imu = [&](const ImuSample& s) { imu.push_back(s); };
+  cb.on_attitude = [&](const AttitudeSample& s) { att.push_back(s); };
+  cb.on_altitude = [&](const AltitudeSample& s) { alt.push_back(s); };
+  cb.on_fix = [&](const AutopilotFix& f) { fixes.push_back(f); };
+  SensorIngest ing(cb);
   const auto at = fixed_time(1700000000LL * 1000000, 1000.0);
   mavlink::RawImu raw;
   raw.time_usec = 20'000'000;  // 20 s after boot
@@ -559,45 +563,37 @@ TEST(FcLatestValue, ConsumerOnlyEverSeesCompletePublishedValues) {
   EXPECT_GT(reads, 0u);
 }
 
-TEST(ServicePolicy, ConfidenceLevelsAndExtrapolationToNow) {
-  using namespace orthonav::service;
-  EXPECT_EQ(level_for(Source::kSatellite, 15.0).confidence, Confidence::kHigh);
-  EXPECT_EQ(level_for(Source::kSatellite, 15.0).satellites, 12);
-  EXPECT_EQ(level_for(Source::kDeadReckoning, 15.0).confidence, Confidence::kMedium);  // not anchored
-  EXPECT_EQ(level_for(Source::kVisualOdometry, 40.0).fix_type, 3);
-  EXPECT_EQ(level_for(Source::kVisualOdometry, 80.0).confidence, Confidence::kLow);
-  EXPECT_EQ(level_for(Source::kVisualOdometry, 80.0).fix_type, 2);
-  EXPECT_EQ(level_for(Source::kDeadReckoning, 300.0).fix_type, 1);
-  EXPECT_EQ(level_for(Source::kHint, 200.0).confidence, Confidence::kManual);
-  EXPECT_EQ(level_for(Source::kHint, 200.0).satellites, 6);
-
-  NavSnapshot s;
-  s.t_s = 100.0;
+TEST(ServiceGpsMapping, FilterSnapshotBecomesGpsInputFieldsUnchanged) {
+  using orthonav::estimation::eskf::Confidence;
+  orthonav::estimation::eskf::GpsOutputSnapshot s;
   s.valid = true;
-  s.lat_deg = 46.7;
-  s.lon_deg = 10.2;
-  s.alt_msl_m = 2000.0;
-  s.vn_mps = 25.0;
-  s.ve_mps = 0.0;
-  s.horiz_sigma_m = 30.0;
-  s.speed_sigma_mps = 1.0;
-  s.source = Source::kDeadReckoning;
-  NavPolicyConfig cfg;
-  const auto o = gps_output_at(s, 100.2, cfg);
+  s.position = {46.7, 10.2, 2000.0};
+  s.v_ned_mps = Eigen::Vector3d(25.0, -1.0, 0.5);
+  s.horiz_accuracy_m = 14.0;
+  s.vert_accuracy_m = 3.0;
+  s.speed_accuracy_mps = 0.4;
+  s.hdop = 2.8;
+  s.vdop = 1.1;
+  s.fix_type = 3;
+  s.satellites_visible = 12;
+  s.confidence = Confidence::kHigh;
+  const auto o = orthonav::service::to_gps_output(s, false);
   ASSERT_TRUE(o);
-  // 25 m/s for 0.2 s = 5 m north = 5 / 111.2 km per degree at 46.7 deg.
-  EXPECT_NEAR((o->lat_deg - 46.7) * 111180.0, 5.0, 0.05);
-  EXPECT_NEAR(o->lon_deg, 10.2, 1e-12);
-  EXPECT_NEAR(o->horiz_accuracy_m, 30.2, 1e-9);
-  EXPECT_NEAR(o->hdop, 30.2 * 0.2, 1e-9);
+  EXPECT_EQ(o->lat_deg, 46.7);
+  EXPECT_EQ(o->lon_deg, 10.2);
+  EXPECT_EQ(o->alt_msl_m, 2000.0);
+  EXPECT_EQ(o->horiz_accuracy_m, 14.0);
+  EXPECT_EQ(o->hdop, 2.8);
   EXPECT_EQ(o->fix_type, 3);
-  EXPECT_EQ(o->satellites_visible, 8);
-  EXPECT_TRUE(o->vn_mps && o->ve_mps);
-  EXPECT_FALSE(o->vd_mps);
+  EXPECT_EQ(o->satellites_visible, 12);
+  ASSERT_TRUE(o->vn_mps && o->ve_mps);
+  EXPECT_EQ(*o->vn_mps, 25.0);
+  EXPECT_EQ(*o->ve_mps, -1.0);
+  EXPECT_FALSE(o->vd_mps);  // height is the barometer's: vd is not sent unless asked for
   EXPECT_EQ(validate(*o, {}), GpsDrop::kNone);
-  EXPECT_FALSE(gps_output_at(s, 103.5, cfg));  // estimate stale (no IMU for 3.5 s): send nothing
-  s.valid = false;
-  EXPECT_FALSE(gps_output_at(s, 100.1, cfg));
+  ASSERT_TRUE(orthonav::service::to_gps_output(s, true)->vd_mps);
+  s.valid = false;  // no valid estimate: nothing to send
+  EXPECT_FALSE(orthonav::service::to_gps_output(s, false));
 }
 
 // FcLink end to end over UDP against a minimal in-process autopilot: heartbeats, GPS_INPUT content

@@ -216,7 +216,24 @@ void add_run(CLI::App& app, Action& action) {
                   "autopilot connection: serial:/dev/ttyTHS1:921600, udp://0.0.0.0:14550 (listen), "
                   "udpout://HOST:PORT, tcp://127.0.0.1:5760 (SITL)")
       ->required();
-  cmd->add_option("--init", *init, "start position LAT,LON,ALT_MSL instead of the autopilot's GLOBAL_POSITION_INT");
+  cmd->add_option("--init", *init, "start position LAT,LON,ALT_MSL when the autopilot has no GPS fix");
+  cmd->add_option("--init-sigma-m", cfg->init_sigma_m, "1-sigma horizontal accuracy of --init")
+      ->default_val(10.0)->check(CLI::Range(1.0, 5000.0));
+  cmd->add_option("--camera", cfg->camera,
+                  "nav camera: v4l2:/dev/videoN[:WxH[@FPS]], gst:PIPELINE (ending in appsink), dataset:DIR, "
+                  "render:IMAGERY[,season=S][,seed=N] (SITL: rendered at the simulator's true pose)");
+  cmd->add_option("--camera-config", cfg->camera_config,
+                  "camera YAML (OpenCV calibration keys, camera_to_body_rpy_deg, latency_s, time_offset_s, rate_hz); "
+                  "default: the simulator's 960x720 60 deg camera");
+  cmd->add_option("--map", cfg->map, "imagery to match against (GeoTIFF/VRT, any GDAL raster)");
+  cmd->add_option("--dem", cfg->dem, "terrain heights (GDAL raster); default flat --ground-elevation-m");
+  cmd->add_option("--ground-elevation-m", cfg->ground_elevation_m, "flat ground height (MSL) when there is no DEM")
+      ->default_val(0.0)->check(CLI::Range(-500.0, 9000.0));
+  auto estimator = std::make_shared<std::string>("full");
+  cmd->add_option("--estimator", *estimator, "full: camera + map + filter; dr: the same filter on IMU, attitude and "
+                                             "baro only (baseline)")
+      ->default_val("full")->check(CLI::IsMember({"full", "dr"}));
+  cmd->add_option("--record", cfg->record_dir, "write the run as a replay dataset to this folder");
   cmd->add_option("--gps-rate-hz", cfg->fc.gps.rate_hz, "GPS_INPUT rate")->default_val(10.0)->check(CLI::Range(5.0, 10.0));
   cmd->add_option("--gps-id", *gps_id, "GPS_INPUT gps_id: zero-based instance whose GPSn_TYPE is 14")
       ->default_val(0)->check(CLI::Range(0, 255));
@@ -239,9 +256,10 @@ void add_run(CLI::App& app, Action& action) {
       ->default_val(0.0)->check(CLI::Range(0.0, 1e7));
   cmd->add_option("--realtime-priority", *rt, "SCHED_FIFO priority for the GPS_INPUT timer (0: normal scheduling)")
       ->default_val(10)->check(CLI::Range(0, 99));
-  cmd->callback([&action, cfg, init, key_hex, passphrase, no_streams, sysid, compid, ap_sysid, gps_id, link_id, rt] {
+  cmd->callback([&action, cfg, init, key_hex, passphrase, no_streams, sysid, compid, ap_sysid, gps_id, link_id, rt, estimator] {
     action = [=] {
       service::ServiceConfig c = *cfg;
+      c.imu_only = *estimator == "dr";
       if (!init->empty()) c.init = parse_init(*init);
       c.fc.sysid = static_cast<uint8_t>(*sysid);
       c.fc.compid = static_cast<uint8_t>(*compid);

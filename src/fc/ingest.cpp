@@ -243,6 +243,13 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
       if (cb_.on_sim_pose) cb_.on_sim_pose(p);
       return;
     }
+    case NamedValueFloat::kId: {
+      const auto m = *f.as<NamedValueFloat>();
+      std::string name(m.name.begin(), m.name.end());
+      name = name.substr(0, name.find('\0'));
+      if (cb_.on_named_value && std::isfinite(m.value)) cb_.on_named_value(name, m.value, at);
+      return;
+    }
     case EkfStatusReport::kId: {
       const auto m = *f.as<EkfStatusReport>();
       if (cb_.on_ekf_status) cb_.on_ekf_status({at, m.flags});

@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <string>
 
 #include "fc/boot_clock.hpp"
 #include "fc/clock.hpp"
@@ -81,6 +82,8 @@ struct IngestCallbacks {
   std::function<void(const BaroSample&)> on_baro;
   std::function<void(const SimPoseSample&)> on_sim_pose;
   std::function<void(const EkfStatusSample&)> on_ekf_status;
+  // NAMED_VALUE_FLOAT from the autopilot (a simulator says "sim_cloud" = 1 while its camera sees cloud).
+  std::function<void(const std::string& name, float value, double t_s)> on_named_value;
 };
 
 struct IngestStats {

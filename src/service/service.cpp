@@ -2,71 +2,274 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <iostream>
-#include <thread>
 
+#include "geo/attitude.hpp"
 #include "link/connection.hpp"
+#include "maps/dem.hpp"
+#include "maps/geo_raster.hpp"
 #include "mavlink/messages.hpp"
+#include "service/gps_mapping.hpp"
+#include "service/recorder.hpp"
 
 namespace orthonav::service {
 
 using namespace mavlink::enums;
 
+namespace {
+constexpr std::size_t kInboxCapacity = 4096;  // ~20 s of 200 Hz telemetry: only a stalled nav thread fills it
+constexpr double kWaitingEveryS = 10.0;
+constexpr double kCameraLostAfterS = 2.0;
+constexpr double kEkfStatusFreshS = 3.0;
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(std::round(q * static_cast<double>(v.size() - 1)))];
+}
+}  // namespace
+
+nlohmann::json Service::Latency::summary() const {
+  std::vector<double> v(ms.begin(), ms.end());
+  return {{"n", v.size()}, {"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)},
+          {"max_ms", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())}};
+}
+
+double Service::now_s() const { return fc::to_t_s(std::chrono::steady_clock::now()); }
+
 Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   auto transport = link::make_transport(link::parse_connection(cfg_.fc_connection));
+  camera_cfg_ = cfg_.camera_config.empty() ? camera::default_camera_config() : camera::load_camera_config(cfg_.camera_config);
+
+  pipeline::PipelineConfig pc;
+  pc.camera = camera_cfg_.model;
+  pc.ground_elevation_m = cfg_.ground_elevation_m;
+  pc.async_matching = true;
+  pc.eskf.output.max_input_age_s = cfg_.max_input_age_s;
+  pc.eskf.history_s = 3.0;  // a fix may take this long from exposure to the filter (queue + match)
+  if (!cfg_.imu_only && !cfg_.dem.empty()) {
+    pc.dem = std::make_shared<maps::Dem>(maps::Dem::open(cfg_.dem));
+    spdlog::info("service: terrain {}", pc.dem->description());
+  }
+  if (!cfg_.imu_only && !cfg_.map.empty()) {
+    map_ = std::make_shared<maps::GeoRaster>(maps::GeoRaster::open(cfg_.map));
+    spdlog::info("service: map {}", cfg_.map);
+  }
+  pipeline_ = std::make_unique<pipeline::NavPipeline>(pc, map_);
+  if (!cfg_.record_dir.empty())
+    recorder_ = std::make_unique<Recorder>(cfg_.record_dir, camera_cfg_.model, cfg_.map, cfg_.dem, cfg_.ground_elevation_m);
+
+  const bool render = cfg_.camera.starts_with("render:");
+  if (render) {
+    const auto extra = fc::simulator_stream_wants();
+    cfg_.fc.streams.insert(cfg_.fc.streams.end(), extra.begin(), extra.end());
+  }
   fc::FcCallbacks cb;
-  cb.ingest.on_imu = [this](const fc::ImuSample& s) { on_imu(s); };
-  cb.ingest.on_attitude = [this](const fc::AttitudeSample& s) { on_attitude(s); };
-  cb.ingest.on_altitude = [this](const fc::AltitudeSample& s) { on_altitude(s); };
-  cb.ingest.on_fix = [this](const fc::AutopilotFix& f) { on_fix(f); };
-  cb.on_hint = [this](const fc::ReLocalizationHint& h) { on_hint(h); };
-  // The provider runs on the GPS_INPUT timer thread: a lock-free read and a few multiplications.
+  cb.ingest.on_imu = [this](const fc::ImuSample& s) { push(s); };
+  cb.ingest.on_attitude = [this](const fc::AttitudeSample& s) { push(s); };
+  cb.ingest.on_altitude = [this](const fc::AltitudeSample& s) { push(s); };
+  cb.ingest.on_baro = [this](const fc::BaroSample& s) { push(s); };
+  cb.ingest.on_fix = [this](const fc::AutopilotFix& f) { push(f); };
+  cb.ingest.on_ekf_status = [this](const fc::EkfStatusSample& s) { push(s); };
+  cb.on_hint = [this](const fc::ReLocalizationHint& h) { push(h); };
+  cb.ingest.on_sim_pose = [this](const fc::SimPoseSample& p) {
+    camera::SimPose sp;
+    sp.t_s = p.t_s;
+    sp.lat_deg = p.lat_deg;
+    sp.lon_deg = p.lon_deg;
+    sp.has_alt = p.has_alt;
+    sp.alt_msl_m = p.alt_msl_m;
+    sp.roll_rad = p.roll_rad;
+    sp.pitch_rad = p.pitch_rad;
+    sp.yaw_rad = p.yaw_rad;
+    sp.has_velocity = p.has_velocity;
+    sp.v_ned_mps = p.v_ned_mps;
+    sp.in_cloud = sim_cloud_.load();
+    {
+      std::lock_guard lock(pose_mutex_);
+      if (!sp.has_alt && sim_pose_ && sim_pose_->has_alt) {  // SIMSTATE: keep SIM_STATE's altitude
+        sp.has_alt = true;
+        sp.alt_msl_m = sim_pose_->alt_msl_m;
+      }
+      sim_pose_ = sp;
+    }
+    if (recorder_ && sp.has_alt) {
+      dataset::TruthRecord t;
+      t.t_s = sp.t_s;
+      t.position = {sp.lat_deg, sp.lon_deg, sp.alt_msl_m};
+      t.roll_deg = geo::rad2deg(sp.roll_rad);
+      t.pitch_deg = geo::rad2deg(sp.pitch_rad);
+      t.yaw_deg = geo::rad2deg(sp.yaw_rad);
+      recorder_->truth(t);
+    }
+  };
+  cb.ingest.on_named_value = [this](const std::string& name, float value, double) {
+    if (name == "sim_cloud") sim_cloud_.store(value > 0.5f);
+  };
+  // The timer thread: a lock-free read of the filter's output predictor, nothing else.
   auto provider = [this](const fc::TimeSample& now) -> std::optional<fc::GpsOutput> {
-    const auto snap = latest_.read();
-    if (!snap) return std::nullopt;
-    return gps_output_at(*snap, fc::to_t_s(now.mono), cfg_.policy);
+    return to_gps_output(pipeline_->gps_output(fc::to_t_s(now.mono)), false);
   };
   auto telemetry = [this] {
     fc::TelemetryValues v;
     v.gps_conf = gps_conf_.load();
     v.gps_drift_m = gps_drift_m_.load();
-    v.sat_match = 0.0f;  // no satellite matcher in the baseline: inactive
+    v.sat_match = sat_match_.load();
     return v;
   };
   fc_ = std::make_unique<fc::FcLink>(cfg_.fc, std::move(transport), std::move(cb), provider, telemetry);
+
+  if (!cfg_.camera.empty()) {
+    camera::SourceOptions so;
+    so.config = camera_cfg_;
+    so.clock = [this] { return now_s(); };
+    so.ground_elevation_m = cfg_.ground_elevation_m;
+    so.pose = [this]() -> std::optional<camera::SimPose> {
+      std::lock_guard lock(pose_mutex_);
+      auto p = sim_pose_;
+      if (p) p->in_cloud = sim_cloud_.load();
+      return p;
+    };
+    capture_ = std::make_unique<camera::CaptureThread>(camera::make_frame_source(cfg_.camera, so), camera_cfg_,
+                                                       so.clock, frames_);
+  }
 }
 
 Service::~Service() { stop(); }
 
 void Service::start() {
+  if (running_.exchange(true)) return;
+  started_t_s_ = now_s();
+  nav_thread_ = std::thread([this] { nav_loop(); });
   if (cfg_.init) {
-    // Before the link starts, so the reader thread sees an initialised estimator from the first sample.
-    initialize(fc::to_t_s(std::chrono::steady_clock::now()), *cfg_.init, cfg_.init_sigma_m, {0, 0, 0}, Source::kInit,
-               "--init");
+    fc::AutopilotFix f;  // handled on the nav thread like any start position
+    f.t_s = now_s();
+    f.lat_deg = cfg_.init->lat_deg;
+    f.lon_deg = cfg_.init->lon_deg;
+    f.alt_msl_m = cfg_.init->alt_msl_m;
+    f.msgid = 0;  // 0: --init
+    push(f);
   }
   fc_->start();
+  if (capture_) capture_->start();
 }
 
 void Service::stop() {
+  if (!running_.exchange(false)) return;
+  if (capture_) capture_->stop();
   if (fc_) fc_->stop();
+  inbox_cv_.notify_all();
+  if (nav_thread_.joinable()) nav_thread_.join();
+  if (recorder_) recorder_->finish();
+}
+
+void Service::push(Input in) {
+  {
+    std::lock_guard lock(inbox_mutex_);
+    if (inbox_.size() >= kInboxCapacity) {
+      inbox_.pop_front();
+      inbox_dropped_.fetch_add(1);
+    }
+    inbox_.push_back(std::move(in));
+  }
+  inbox_cv_.notify_one();
+}
+
+void Service::nav_loop() {
+  std::deque<Input> batch;
+  while (running_.load()) {
+    {
+      std::unique_lock lock(inbox_mutex_);
+      inbox_cv_.wait_for(lock, std::chrono::milliseconds(10), [this] { return !inbox_.empty() || !running_.load(); });
+      batch.swap(inbox_);
+    }
+    for (const Input& in : batch) handle(in);
+    batch.clear();
+    const double now = now_s();
+    try_frame(now);
+    after_step(now);
+  }
+}
+
+void Service::handle(const Input& in) {
+  std::visit(
+      [this](const auto& v) {
+        using T = std::decay_t<decltype(v)>;
+        if constexpr (std::is_same_v<T, fc::ImuSample>) on_imu(v);
+        else if constexpr (std::is_same_v<T, fc::AttitudeSample>) on_attitude(v);
+        else if constexpr (std::is_same_v<T, fc::AltitudeSample>) on_altitude(v);
+        else if constexpr (std::is_same_v<T, fc::BaroSample>) on_baro(v);
+        else if constexpr (std::is_same_v<T, fc::AutopilotFix>) on_fix(v);
+        else if constexpr (std::is_same_v<T, fc::ReLocalizationHint>) on_hint(v);
+        else if constexpr (std::is_same_v<T, fc::EkfStatusSample>) ekf_status_ = v;
+      },
+      in);
+}
+
+void Service::on_imu(const fc::ImuSample& s) {
+  last_imu_t_s_ = s.t_s;
+  if (!initialized_) return;
+  estimation::ImuInput in;
+  in.t_s = s.t_s;
+  in.gyro_radps = Eigen::Vector3d(s.gyro_radps[0], s.gyro_radps[1], s.gyro_radps[2]);
+  in.accel_mps2 = Eigen::Vector3d(s.accel_mps2[0], s.accel_mps2[1], s.accel_mps2[2]);
+  pipeline_->on_imu(in);
+  if (recorder_) recorder_->imu({in.t_s, in.gyro_radps, in.accel_mps2});
+}
+
+void Service::on_attitude(const fc::AttitudeSample& s) {
+  last_att_ = s;
+  if (initialized_) pipeline_->on_attitude({s.t_s, s.roll_rad, s.pitch_rad, s.yaw_rad});
+}
+
+std::optional<double> Service::altitude_msl(double t_s) const {
+  // The barometer, referenced at start; the autopilot's VFR_HUD altitude when there is no barometer stream.
+  if (last_baro_ && baro_offset_m_ && t_s - last_baro_->t_s < 1.0) return last_baro_->pressure_alt_m + *baro_offset_m_;
+  if (last_vfr_alt_ && t_s - last_vfr_alt_->t_s < 2.0) return last_vfr_alt_->alt_msl_m;
+  return std::nullopt;
+}
+
+void Service::on_baro(const fc::BaroSample& s) {
+  last_baro_ = s;
+  if (!initialized_ || !baro_offset_m_) return;
+  pipeline_->on_altitude({s.t_s, s.pressure_alt_m + *baro_offset_m_});
+}
+
+void Service::on_altitude(const fc::AltitudeSample& s) {
+  // GLOBAL_POSITION_INT's altitude is the autopilot's fused solution: once our GPS_INPUT reaches it,
+  // it partly echoes our own output, so it is only a start-up reference.
+  if (s.msgid == mavlink::GlobalPositionInt::kId) {
+    last_gpi_alt_ = s;
+    return;
+  }
+  last_vfr_alt_ = s;
+  if (initialized_ && !(last_baro_ && baro_offset_m_ && s.t_s - last_baro_->t_s < 1.0))
+    pipeline_->on_altitude({s.t_s, s.alt_msl_m});
+  if (pending_hint_) {
+    const auto h = *pending_hint_;
+    pending_hint_.reset();
+    on_hint(h);
+  }
 }
 
 void Service::initialize(double t_s, const InitPosition& p, double sigma_m, const std::array<double, 3>& v_ned,
-                         Source src, const std::string& what) {
+                         const std::string& what) {
   estimation::InitialFix fix;
-  fix.t_s = t_s;
+  fix.t_s = std::max(t_s, last_imu_t_s_);
   fix.position = {p.lat_deg, p.lon_deg, p.alt_msl_m};
   fix.sigma_h_m = sigma_m;
   fix.v_ned_mps = Eigen::Vector3d(v_ned[0], v_ned[1], v_ned[2]);
-  estimator_.initialize(fix);
+  fix.sigma_v_mps = (v_ned[0] == 0.0 && v_ned[1] == 0.0) ? 15.0 : 1.0;  // unknown velocity: a fixed wing flies ~25 m/s
+  pipeline_->initialize(fix);
+  if (last_att_) pipeline_->on_attitude({last_att_->t_s, last_att_->roll_rad, last_att_->pitch_rad, last_att_->yaw_rad});
+  if (last_baro_) baro_offset_m_ = p.alt_msl_m - last_baro_->pressure_alt_m;
+  if (const auto alt = altitude_msl(fix.t_s)) pipeline_->on_altitude({fix.t_s, *alt});
   initialized_ = true;
   initialized_flag_.store(true);
-  source_override_ = src == Source::kHint ? Source::kHint : Source::kUnknown;
-  sigma_ref_t_s_ = t_s;
-  sigma_ref_m_ = sigma_m;
-  last_speed_sigma_ = 0.0;
+  if (recorder_) recorder_->started(fix.position, sigma_m, fix.v_ned_mps);
   {
     std::lock_guard lock(status_mutex_);
     init_source_ = what;
@@ -74,107 +277,176 @@ void Service::initialize(double t_s, const InitPosition& p, double sigma_m, cons
   spdlog::info("service: estimator initialised from {} at {:.7f}, {:.7f}, {:.1f} m MSL (sigma {:.0f} m)", what,
                p.lat_deg, p.lon_deg, p.alt_msl_m, sigma_m);
   fc_->post_statustext(MAV_SEVERITY_INFO, "orthonav: position initialised from " + what);
-  publish(t_s);
-}
-
-void Service::publish(double t_s) {
-  const estimation::NavEstimate e = estimator_.estimate_at(t_s);
-  NavSnapshot s;
-  s.t_s = t_s;
-  s.valid = e.valid;
-  s.lat_deg = e.position.lat_deg;
-  s.lon_deg = e.position.lon_deg;
-  s.alt_msl_m = e.position.alt_m;
-  s.vn_mps = e.v_ned_mps.x();
-  s.ve_mps = e.v_ned_mps.y();
-  s.vd_mps = e.v_ned_mps.z();
-  s.horiz_sigma_m = e.horiz_sigma_m;
-  s.source = source_override_ != Source::kUnknown ? source_override_ : parse_source(e.source);
-  // Velocity uncertainty is not part of NavEstimate: use how fast the position sigma grows.
-  if (t_s - sigma_ref_t_s_ >= 0.5) {
-    last_speed_sigma_ = std::max(0.0, (e.horiz_sigma_m - sigma_ref_m_) / (t_s - sigma_ref_t_s_));
-    sigma_ref_t_s_ = t_s;
-    sigma_ref_m_ = e.horiz_sigma_m;
-  }
-  s.speed_sigma_mps = last_speed_sigma_;
-  latest_.publish(s);
-  estimates_published_.fetch_add(1, std::memory_order_relaxed);
-  const Level l = level_for(s.source, s.horiz_sigma_m);
-  gps_conf_.store(s.valid ? static_cast<float>(l.confidence) : 0.0f);
-  gps_drift_m_.store(static_cast<float>(s.horiz_sigma_m));
-}
-
-void Service::on_imu(const fc::ImuSample& s) {
-  if (!initialized_) return;
-  estimation::ImuInput in;
-  in.t_s = s.t_s;
-  in.gyro_radps = Eigen::Vector3d(s.gyro_radps[0], s.gyro_radps[1], s.gyro_radps[2]);
-  in.accel_mps2 = Eigen::Vector3d(s.accel_mps2[0], s.accel_mps2[1], s.accel_mps2[2]);
-  estimator_.on_imu(in);
-  publish(s.t_s);
-}
-
-void Service::on_attitude(const fc::AttitudeSample& s) {
-  if (!initialized_) return;
-  estimator_.on_attitude({s.t_s, s.roll_rad, s.pitch_rad, s.yaw_rad});
-}
-
-void Service::on_altitude(const fc::AltitudeSample& s) {
-  last_alt_msl_m_ = s.alt_msl_m;
-  if (pending_hint_) {
-    const auto h = *pending_hint_;
-    pending_hint_.reset();
-    on_hint(h);
-  }
-  if (!initialized_) return;
-  estimator_.on_altitude({s.t_s, s.alt_msl_m});
 }
 
 void Service::on_fix(const fc::AutopilotFix& f) {
   if (initialized_) return;  // start-up only: once we feed GPS_INPUT, the autopilot's position is partly ours
-  if (f.msgid == mavlink::GpsRawInt::kId) {
-    // Prefer GLOBAL_POSITION_INT (the autopilot's fused solution); use GPS_RAW_INT if that does not come.
-    if (!pending_gps_raw_) pending_gps_raw_ = f;
-    if (f.t_s - pending_gps_raw_->t_s < 2.0) return;
+  if (f.msgid == 0) {
+    initialize(f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, cfg_.init_sigma_m, {0, 0, 0}, "--init");
+    return;
   }
-  const double sigma = f.sigma_h_m > 0 ? std::max(f.sigma_h_m, 1.0)
-                       : (pending_gps_raw_ && pending_gps_raw_->sigma_h_m > 0) ? std::max(pending_gps_raw_->sigma_h_m, 1.0)
-                                                                               : cfg_.init_sigma_m;
-  initialize(f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, sigma, f.has_velocity ? f.v_ned_mps : std::array<double, 3>{},
-             Source::kInit, f.msgid == mavlink::GpsRawInt::kId ? "autopilot GPS_RAW_INT" : "autopilot GLOBAL_POSITION_INT");
+  if (f.msgid == mavlink::GpsRawInt::kId) {
+    // A real receiver's 3D fix (ingest drops fix_type < 3 and zero positions); never better than it says.
+    const double sigma = std::max(f.sigma_h_m > 0 ? f.sigma_h_m : 5.0, cfg_.min_fix_sigma_m);
+    initialize(f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, sigma, f.has_velocity ? f.v_ned_mps : std::array<double, 3>{},
+               "autopilot GPS_RAW_INT");
+    return;
+  }
+  // GLOBAL_POSITION_INT: only once the autopilot's EKF says its horizontal position is absolute
+  // (before it has an origin it reports 0, 0 or a constant-position placeholder).
+  if (!ekf_status_ || f.t_s - ekf_status_->t_s > kEkfStatusFreshS || !ekf_status_->horiz_abs()) return;
+  initialize(f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, std::max(cfg_.init_sigma_m, cfg_.min_fix_sigma_m),
+             f.has_velocity ? f.v_ned_mps : std::array<double, 3>{}, "autopilot GLOBAL_POSITION_INT");
 }
 
 void Service::on_hint(const fc::ReLocalizationHint& h) {
-  if (!last_alt_msl_m_) {
-    spdlog::warn("service: hint kept until the autopilot reports an altitude");
-    pending_hint_ = h;
-    return;
-  }
-  if (initialized_) {
-    const auto e = estimator_.estimate_at(h.t_s);
-    // A hint is coarse (E5: 200 m). It replaces the estimate only if that is worse.
-    if (e.valid && e.horiz_sigma_m <= cfg_.hint_sigma_m) {
-      spdlog::info("service: hint not applied: current estimate (sigma {:.0f} m) is better than a {:.0f} m hint",
-                   e.horiz_sigma_m, cfg_.hint_sigma_m);
+  if (!initialized_) {
+    // A hint is a start position too (E5 MANUAL); its altitude is the autopilot's.
+    std::optional<double> alt = altitude_msl(h.t_s);
+    if (!alt && last_gpi_alt_) alt = last_gpi_alt_->alt_msl_m;
+    if (!alt) {
+      spdlog::warn("service: hint kept until the autopilot reports an altitude (VFR_HUD)");
+      pending_hint_ = h;
       return;
     }
-    initialize(h.t_s, {h.lat_deg, h.lon_deg, *last_alt_msl_m_}, cfg_.hint_sigma_m,
-               {e.v_ned_mps.x(), e.v_ned_mps.y(), 0.0}, Source::kHint, "operator hint");
+    initialize(h.t_s, {h.lat_deg, h.lon_deg, *alt}, 200.0, {0, 0, 0}, "operator hint");
+  }
+  pipeline_->on_hint(std::max(h.t_s, last_imu_t_s_), {h.lat_deg, h.lon_deg});
+  spdlog::info("service: operator hint {:.6f}, {:.6f}: searching around it", h.lat_deg, h.lon_deg);
+}
+
+void Service::try_frame(double now) {
+  if (auto f = frames_.try_pop()) {
+    if (pending_frame_) frames_superseded_.fetch_add(1);
+    pending_frame_ = std::move(f);
+  }
+  if (!pending_frame_) return;
+  if (!initialized_) {
+    pending_frame_.reset();
     return;
   }
-  initialize(h.t_s, {h.lat_deg, h.lon_deg, *last_alt_msl_m_}, cfg_.hint_sigma_m, {0, 0, 0}, Source::kHint,
-             "operator hint");
+  // The filter clones its state at the exposure: wait (briefly) until the IMU has reached it.
+  if (last_imu_t_s_ < pending_frame_->t_s && now - pending_frame_->t_s < cfg_.frame_wait_s) return;
+  camera::CapturedFrame f = std::move(*pending_frame_);
+  pending_frame_.reset();
+  pipeline_->on_frame({f.t_s, f.image});
+  frames_processed_.fetch_add(1);
+  const double done = now_s();
+  {
+    std::lock_guard lock(status_mutex_);
+    vo_latency_.add(1e3 * (done - f.t_s));
+  }
+  if (recorder_) {
+    dataset::FrameRecord r;
+    r.t_s = f.t_s;
+    if (const auto alt = altitude_msl(f.t_s)) r.alt_m = *alt;
+    if (last_att_) {
+      r.roll_deg = geo::rad2deg(last_att_->roll_rad);
+      r.pitch_deg = geo::rad2deg(last_att_->pitch_rad);
+      r.yaw_deg = geo::rad2deg(last_att_->yaw_rad);
+    }
+    recorder_->frame(r, f.image);
+  }
+}
+
+void Service::alert(uint8_t severity, const std::string& cause, const std::string& text, double now, double every_s) {
+  auto it = alert_t_s_.find(cause);
+  if (it != alert_t_s_.end() && now - it->second < every_s) return;
+  alert_t_s_[cause] = now;
+  fc_->post_statustext(severity, text);
+}
+
+void Service::after_step(double now) {
+  if (!initialized_) {
+    if (now - waiting_said_t_s_ >= kWaitingEveryS) {
+      waiting_said_t_s_ = now;
+      fc_->post_statustext(MAV_SEVERITY_WARNING, "orthonav: no start position: need GPS fix, --init or a hint");
+      spdlog::warn("service: waiting for a start position (autopilot GPS 3D fix, --init, or MAV_CMD_USER_1 hint)");
+    }
+    return;
+  }
+  pipeline_->poll(std::max(last_imu_t_s_, pipeline_->filter().filter().time_s()));
+  for (const auto& e : pipeline_->take_events()) {
+    using K = pipeline::PipelineEvent::Kind;
+    spdlog::info("pipeline: {}: {}", pipeline::to_string(e.kind), e.text);
+    if (e.kind == K::kRelocalizationRequest)
+      alert(MAV_SEVERITY_WARNING, "reloc_request", "orthonav: lost, send position hint (MAV_CMD_USER_1)", now);
+    else if (e.kind == K::kReanchored)
+      alert(MAV_SEVERITY_INFO, "reanchored", "orthonav: re-anchored on satellite imagery", now);
+    else if (e.kind == K::kSearchStarted)
+      alert(MAV_SEVERITY_NOTICE, "search", "orthonav: re-localizing", now);
+  }
+  // Keyframe -> fix fused latency, from the attempts the pipeline fused since the last look.
+  const auto& attempts = pipeline_->match_attempts();
+  for (; attempts_seen_ < attempts.size(); ++attempts_seen_) {
+    if (!attempts[attempts_seen_].fused) continue;
+    std::lock_guard lock(status_mutex_);
+    fix_latency_.add(1e3 * (now - attempts[attempts_seen_].t_frame_s));
+  }
+  if (capture_) {
+    const auto cs = capture_->stats();
+    const bool lost = now - (cs.last_frame_t_s < 0 ? started_t_s_ : cs.last_frame_t_s) > kCameraLostAfterS;
+    if (lost && !camera_lost_said_) {
+      camera_lost_said_ = true;
+      fc_->post_statustext(MAV_SEVERITY_WARNING, "orthonav: camera lost, IMU only");
+      spdlog::warn("service: no camera frame for {:.0f} s: IMU only", kCameraLostAfterS);
+    } else if (!lost && camera_lost_said_) {
+      camera_lost_said_ = false;
+      fc_->post_statustext(MAV_SEVERITY_INFO, "orthonav: camera back");
+    }
+  }
+  const auto out = pipeline_->gps_output(now);
+  if (recorder_ && out.valid && now - last_record_t_s_ >= 0.1) {
+    last_record_t_s_ = now;
+    recorder_->sent(out);
+  }
+  gps_conf_.store(out.valid ? static_cast<float>(out.confidence) : 0.0f);
+  gps_drift_m_.store(static_cast<float>(out.sigma_h_m));
+  sat_match_.store(static_cast<float>(pipeline_->sat_match_state()));
+  // A status snapshot for the status line, at most twice a second.
+  if (now - last_status_t_s_ >= 0.5) {
+    last_status_t_s_ = now;
+    const auto& st = pipeline_->stats();
+    nlohmann::json j = {{"valid", out.valid},
+                        {"invalid_reason", estimation::eskf::to_string(out.invalid_reason)},
+                        {"confidence", estimation::eskf::to_string(out.confidence)},
+                        {"source", out.source},
+                        {"sigma_h_m", out.sigma_h_m},
+                        {"lat_deg", out.position.lat_deg},
+                        {"lon_deg", out.position.lon_deg},
+                        {"frames", st.frames},
+                        {"vo_valid", st.vo_valid},
+                        {"vo_lost", st.vo_lost},
+                        {"keyframes", st.keyframes},
+                        {"matches_tried", st.matches_tried},
+                        {"matches_dropped", st.matches_dropped},
+                        {"fixes_fused", st.fixes_fused},
+                        {"fixes_rejected", st.fixes_rejected},
+                        {"relocalization_requests", st.relocalization_requests},
+                        {"matches_in_flight", pipeline_->matches_in_flight()}};
+    std::lock_guard lock(status_mutex_);
+    nav_status_ = std::move(j);
+  }
 }
 
 nlohmann::json Service::status() const {
   nlohmann::json j;
-  j["estimator"] = {{"name", estimator_.name()}, {"initialised", initialized_flag_.load()},
-                    {"estimates", estimates_published_.load()}, {"gps_conf", gps_conf_.load()},
-                    {"drift_m", gps_drift_m_.load()}};
   {
     std::lock_guard lock(status_mutex_);
-    j["estimator"]["init_source"] = init_source_;
+    j["estimator"] = {{"name", pipeline_->name()},
+                      {"initialised", initialized_flag_.load()},
+                      {"init_source", init_source_},
+                      {"nav", nav_status_},
+                      {"latency", {{"exposure_to_vo_fused", vo_latency_.summary()},
+                                   {"keyframe_to_fix_fused", fix_latency_.summary()}}}};
   }
+  j["estimator"]["gps_conf"] = gps_conf_.load();
+  j["estimator"]["drift_m"] = gps_drift_m_.load();
+  j["estimator"]["sat_match"] = sat_match_.load();
+  j["estimator"]["frames_processed"] = frames_processed_.load();
+  j["estimator"]["frames_superseded"] = frames_superseded_.load();
+  j["estimator"]["inbox_dropped"] = inbox_dropped_.load();
+  if (capture_) j["camera"] = camera::to_json(capture_->stats());
   j["fc"] = fc_->status();
   return j;
 }

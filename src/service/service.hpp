@@ -1,21 +1,26 @@
-// `orthonav run`: the live service wiring. The flight-controller link feeds the estimator (the
-// dead-reckoning baseline until the filter lands) on the link's reader thread; every estimate is
-// published lock-free for the GPS_INPUT timer; telemetry and hints flow back. Altitudes are MSL
-// throughout (the estimator is initialised with an MSL altitude and fed MSL altitudes).
+// `orthonav run`: the live service. The flight-controller link and the camera are edges that feed
+// one NavPipeline (the same filter, VO, matcher and re-localization that replay runs), owned by a
+// single navigation thread; satellite matching runs on the pipeline's MatchWorker; the GPS_INPUT
+// timer only reads the filter's output predictor. Altitudes are MSL throughout: the barometer is
+// referenced to the start position's altitude, never to GLOBAL_POSITION_INT once we feed the autopilot.
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
+#include <variant>
 
 #include <nlohmann/json.hpp>
 
-#include "estimation/dead_reckoning.hpp"
+#include "camera/capture.hpp"
 #include "fc/fc_link.hpp"
-#include "fc/latest_value.hpp"
-#include "service/nav_policy.hpp"
+#include "pipeline/nav_pipeline.hpp"
 
 namespace orthonav::service {
 
@@ -26,17 +31,27 @@ struct InitPosition {
 struct ServiceConfig {
   std::string fc_connection;           // see link/connection.hpp
   fc::FcConfig fc;
-  std::optional<InitPosition> init;    // --init; otherwise the autopilot's GLOBAL_POSITION_INT / GPS_RAW_INT
-  double init_sigma_m = 10.0;          // 1-sigma of an --init or GLOBAL_POSITION_INT start position
-  double hint_sigma_m = 200.0;         // an operator hint (E5 MANUAL)
+  std::optional<InitPosition> init;    // --init; otherwise the autopilot's GPS, else an operator hint
+  double init_sigma_m = 10.0;          // 1-sigma of an --init position
+  double min_fix_sigma_m = 2.0;        // never start better than this from the autopilot's GPS
   double status_every_s = 5.0;         // status JSON line on stdout; 0: only at exit
   double duration_s = 0.0;             // 0: until stopped
-  NavPolicyConfig policy;
+  bool imu_only = false;               // --estimator dr: the same filter on IMU, attitude and baro only
+  std::string camera;                  // --camera SRC (camera/frame_source.hpp); "" none
+  std::string camera_config;           // --camera-config FILE; "" = the simulator's camera
+  std::string map;                     // --map: imagery to match against; "" none
+  std::string dem;                     // --dem: terrain heights; "" flat ground_elevation_m
+  double ground_elevation_m = 0.0;
+  double max_input_age_s = 0.5;        // no IMU or measurement for this long: GPS_INPUT stops
+  double frame_wait_s = 0.3;           // a frame waits at most this long for the IMU to reach it
+  std::string record_dir;              // --record DIR: write a replay dataset of the run
 };
+
+class Recorder;
 
 class Service {
  public:
-  // Throws std::invalid_argument for a bad connection string or configuration.
+  // Throws std::invalid_argument / std::runtime_error for a bad connection, map, DEM or camera.
   explicit Service(ServiceConfig cfg);
   ~Service();
   void start();
@@ -44,37 +59,80 @@ class Service {
   nlohmann::json status() const;
 
  private:
-  // Reader thread.
+  using Input = std::variant<fc::ImuSample, fc::AttitudeSample, fc::AltitudeSample, fc::BaroSample, fc::AutopilotFix,
+                             fc::ReLocalizationHint, fc::EkfStatusSample>;
+  void push(Input in);           // link reader thread
+  void nav_loop();               // the navigation thread: owns pipeline_
+  void handle(const Input& in);  // nav thread
   void on_imu(const fc::ImuSample& s);
   void on_attitude(const fc::AttitudeSample& s);
   void on_altitude(const fc::AltitudeSample& s);
+  void on_baro(const fc::BaroSample& s);
   void on_fix(const fc::AutopilotFix& f);
   void on_hint(const fc::ReLocalizationHint& h);
-  void initialize(double t_s, const InitPosition& p, double sigma_m, const std::array<double, 3>& v_ned, Source src,
+  void try_frame(double now);
+  void after_step(double now);
+  void initialize(double t_s, const InitPosition& p, double sigma_m, const std::array<double, 3>& v_ned,
                   const std::string& what);
-  void publish(double t_s);
+  std::optional<double> altitude_msl(double t_s) const;
+  void alert(uint8_t severity, const std::string& cause, const std::string& text, double now, double every_s = 10.0);
+  double now_s() const;
 
   ServiceConfig cfg_;
+  std::shared_ptr<const maps::MapSource> map_;
+  camera::CameraConfig camera_cfg_;
+  std::unique_ptr<pipeline::NavPipeline> pipeline_;
   std::unique_ptr<fc::FcLink> fc_;
+  camera::FrameQueue frames_{2};
+  std::unique_ptr<camera::CaptureThread> capture_;
+  std::unique_ptr<Recorder> recorder_;
 
-  // Owned by the reader thread.
-  estimation::DeadReckoningEstimator estimator_;
+  // Link reader -> nav thread.
+  mutable std::mutex inbox_mutex_;
+  std::condition_variable inbox_cv_;
+  std::deque<Input> inbox_;
+  std::atomic<uint64_t> inbox_dropped_{0};
+  // Latest simulator pose (reader thread writes, capture thread reads).
+  mutable std::mutex pose_mutex_;
+  std::optional<camera::SimPose> sim_pose_;
+  std::atomic<bool> sim_cloud_{false};
+
+  std::atomic<bool> running_{false};
+  std::thread nav_thread_;
+
+  // Nav thread only.
   bool initialized_ = false;
-  Source source_override_ = Source::kUnknown;  // kHint after an operator hint
-  std::optional<double> last_alt_msl_m_;
-  std::optional<fc::AutopilotFix> pending_gps_raw_;
+  double last_imu_t_s_ = -1e300;
+  std::optional<fc::AttitudeSample> last_att_;
+  std::optional<fc::BaroSample> last_baro_;
+  std::optional<fc::AltitudeSample> last_vfr_alt_, last_gpi_alt_;
+  std::optional<double> baro_offset_m_;  // MSL altitude = pressure altitude + this
+  std::optional<fc::EkfStatusSample> ekf_status_;
+  std::optional<fc::AutopilotFix> pending_hint_init_;
   std::optional<fc::ReLocalizationHint> pending_hint_;
-  double sigma_ref_t_s_ = 0.0, sigma_ref_m_ = 0.0;
-  double last_speed_sigma_ = 0.0;
+  std::optional<camera::CapturedFrame> pending_frame_;
+  double waiting_said_t_s_ = -1e300;
+  bool camera_lost_said_ = false;
+  std::map<std::string, double> alert_t_s_;
+  std::size_t attempts_seen_ = 0;
+  double started_t_s_ = 0.0, last_record_t_s_ = -1e300, last_status_t_s_ = -1e300;
 
-  // Estimate hand-over to the GPS_INPUT timer (single producer: reader; single consumer: timer).
-  fc::LatestValue<NavSnapshot> latest_;
-  // Telemetry values, written by the reader thread, read by housekeeping.
-  std::atomic<float> gps_conf_{0.0f}, gps_drift_m_{0.0f};
-  std::atomic<uint64_t> estimates_published_{0};
+  // Telemetry and status (written by the nav thread).
+  std::atomic<float> gps_conf_{0.0f}, gps_drift_m_{0.0f}, sat_match_{0.0f};
   std::atomic<bool> initialized_flag_{false};
   mutable std::mutex status_mutex_;
   std::string init_source_;
+  nlohmann::json nav_status_;
+  struct Latency {
+    std::deque<double> ms;
+    void add(double v) {
+      ms.push_back(v);
+      if (ms.size() > 512) ms.pop_front();
+    }
+    nlohmann::json summary() const;
+  };
+  Latency vo_latency_, fix_latency_;
+  std::atomic<uint64_t> frames_processed_{0}, frames_superseded_{0};
 };
 
 // Runs until `stop` becomes true (signal handler) or duration_s passes; prints status lines.
