@@ -20,18 +20,8 @@ namespace fs = std::filesystem;
 
 namespace orthonav::app {
 
-namespace {
-
-constexpr const char* kDemoAttribution = "Imagery (c) swisstopo (SWISSIMAGE, Ftan)";
-
-// The repo's data/ folder; ORTHONAV_DATA_DIR in the environment overrides the build-time path.
-fs::path data_dir() {
-  if (const char* env = std::getenv("ORTHONAV_DATA_DIR")) return env;
-  return ORTHONAV_DATA_DIR;
-}
-
 // "60:75" -> {60, 75}; throws CLI::ValidationError with the offending text.
-std::pair<double, double> parse_span(const std::string& text) {
+std::pair<double, double> parse_span(const std::string& text, const std::string& option) {
   const auto colon = text.find(':');
   try {
     if (colon == std::string::npos) throw std::invalid_argument("no colon");
@@ -41,8 +31,18 @@ std::pair<double, double> parse_span(const std::string& text) {
     if (!(b > a) || a < 0) throw std::invalid_argument("order");
     return {a, b};
   } catch (const std::exception&) {
-    throw CLI::ValidationError("--blank", "'" + text + "' is not START:END in seconds with END > START >= 0");
+    throw CLI::ValidationError(option, "'" + text + "' is not START:END in seconds with END > START >= 0");
   }
+}
+
+namespace {
+
+constexpr const char* kDemoAttribution = "Imagery (c) swisstopo (SWISSIMAGE, Ftan)";
+
+// The repo's data/ folder; ORTHONAV_DATA_DIR in the environment overrides the build-time path.
+fs::path data_dir() {
+  if (const char* env = std::getenv("ORTHONAV_DATA_DIR")) return env;
+  return ORTHONAV_DATA_DIR;
 }
 
 void print_report(const replay::ReplayReport& report) {

@@ -19,5 +19,10 @@ void add_vo(CLI::App& app, Action& action);
 void add_match(CLI::App& app, Action& action);  // cmd_match.cpp
 void add_run(CLI::App& app, Action& action);      // cmd_link.cpp
 void add_mavlink(CLI::App& app, Action& action);  // cmd_link.cpp
+void add_autopilot_sim(CLI::App& app, Action& action);  // cmd_autopilot_sim.cpp
+void add_camera(CLI::App& app, Action& action);         // cmd_autopilot_sim.cpp
+
+// "60:75" -> {60, 75}; throws CLI::ValidationError naming `option` and the offending text.
+std::pair<double, double> parse_span(const std::string& text, const std::string& option = "--blank");
 
 }  // namespace orthonav::app

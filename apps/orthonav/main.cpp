@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
   orthonav::app::add_match(app, action);
   orthonav::app::add_run(app, action);
   orthonav::app::add_mavlink(app, action);
+  orthonav::app::add_autopilot_sim(app, action);
+  orthonav::app::add_camera(app, action);
 
   try {
     app.parse(argc, argv);

@@ -27,12 +27,10 @@ constexpr double kMaxPoseAgeS = 0.5;
 
 class RenderSource final : public FrameSource {
  public:
+  // Loads (and seasonally changes) the imagery now, so a bad path fails at start-up and the camera
+  // is ready the moment poses arrive. Throws std::runtime_error naming the file.
   RenderSource(std::string path, double season, std::uint64_t seed, const SourceOptions& o)
-      : path_(std::move(path)), season_(season), seed_(seed), o_(o) {}
-  std::string describe() const override { return "render " + path_; }
-
-  std::string open() override {
-    if (raster_) return {};  // the imagery stays loaded across re-opens
+      : path_(std::move(path)), season_(season), seed_(seed), o_(o) {
     try {
       maps::GeoRaster r = maps::GeoRaster::open(path_);
       if (season_ > 0.0) {
@@ -44,8 +42,12 @@ class RenderSource final : public FrameSource {
       }
       raster_.emplace(std::move(r));
     } catch (const std::exception& e) {
-      return "render imagery: " + std::string(e.what());
+      throw std::runtime_error("camera render: imagery: " + std::string(e.what()));
     }
+  }
+  std::string describe() const override { return "render " + path_; }
+
+  std::string open() override {
     const auto& cam = o_.config.model;
     sensor_.emplace(sim::SensorParams{}, cv::Size(cam.width_px, cam.height_px), 6.0 * 3600.0,
                     sim::derive_seed(seed_, "sensor"));

@@ -148,7 +148,6 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
     }
     case VfrHud::kId: {
       const auto m = *f.as<VfrHud>();
-      if (at - last_gpi_alt_t_s_ < 2.0) return;  // GLOBAL_POSITION_INT carries a time stamp: prefer it
       if (!std::isfinite(m.alt) || m.alt < -1000.0f || m.alt > 30000.0f) {
         alt_dropped_.inc();
         return;

@@ -234,7 +234,13 @@ std::optional<double> Service::altitude_msl(double t_s) const {
 
 void Service::on_baro(const fc::BaroSample& s) {
   last_baro_ = s;
-  if (!initialized_ || !baro_offset_m_) return;
+  if (!initialized_) return;
+  if (!baro_offset_m_) {
+    // The barometer came up after the start position: reference it to the filter's altitude now
+    // (the start altitude carried by the baro-less filter for the moment since).
+    baro_offset_m_ = pipeline_->estimate_at(s.t_s).position.alt_m - s.pressure_alt_m;
+    spdlog::info("service: barometer referenced: MSL = pressure altitude {:+.1f} m", *baro_offset_m_);
+  }
   pipeline_->on_altitude({s.t_s, s.pressure_alt_m + *baro_offset_m_});
 }
 
