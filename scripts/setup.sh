@@ -9,6 +9,7 @@ PACKAGES=(
   libyaml-cpp-dev libcli11-dev libspdlog-dev nlohmann-json3-dev
   libexif-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  gstreamer1.0-plugins-base   # videotestsrc/videoconvert: the camera tests' GStreamer source
   clang libclang-rt-14-dev   # libFuzzer + sanitizers for the MAVLink parser fuzz test
 )
 

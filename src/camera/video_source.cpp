@@ -45,8 +45,10 @@ class VideoSource final : public FrameSource {
     // V4L2 stamps buffers on CLOCK_MONOTONIC, our clock: use it when it is plausible (within a
     // second before arrival); otherwise (GStreamer stream time, no stamp) arrival minus latency.
     double t = arrival - o_.config.latency_s;
-    const double stamp_s = cap_.get(cv::CAP_PROP_POS_MSEC) * 1e-3;
-    if (api_ == cv::CAP_V4L2 && std::isfinite(stamp_s) && stamp_s <= arrival && stamp_s > arrival - 1.0) t = stamp_s;
+    if (api_ == cv::CAP_V4L2) {
+      const double stamp_s = cap_.get(cv::CAP_PROP_POS_MSEC) * 1e-3;
+      if (std::isfinite(stamp_s) && stamp_s <= arrival && stamp_s > arrival - 1.0) t = stamp_s;
+    }
     out.t_s = t + o_.config.time_offset_s;
     out.image = img;
     out.seq = ++seq_;

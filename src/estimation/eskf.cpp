@@ -26,6 +26,7 @@ const char* to_string(EventType e) {
     case EventType::kEstimateValid: return "estimate_valid";
     case EventType::kMeasurementTooLate: return "measurement_too_late";
     case EventType::kCovarianceRepaired: return "covariance_repaired";
+    case EventType::kAttitudeRealigned: return "attitude_realigned";
   }
   return "?";
 }
@@ -514,8 +515,9 @@ FusionOutcome Eskf::apply_attitude(Core& c, const MeasurementRecord& r, bool fir
   const AttitudeAidConfig& a = config_.attitude;
   const Vector3d sigma(a.sigma_roll_pitch_rad, a.sigma_roll_pitch_rad, a.sigma_yaw_rad);
   AidSourceStatus& s = c.aid[static_cast<int>(AidKind::kAttitude)];
-  if (!c.aligned) {
-    // Alignment: the AHRS attitude becomes the nominal attitude, its noise the attitude covariance.
+  // (Re-)alignment: the AHRS attitude becomes the nominal attitude, its noise the attitude
+  // covariance, and the attitude's correlations with the rest are dropped.
+  auto align = [&] {
     c.x.q_body_to_ned = geo::quat_from_euler(z);
     const Eigen::Matrix3d e = euler_to_global_rotation(z);
     constexpr int T = err::kTheta.offset;
@@ -523,9 +525,12 @@ FusionOutcome Eskf::apply_attitude(Core& c, const MeasurementRecord& r, bool fir
     Vector3d var = sigma.cwiseAbs2();
     var(2) = std::max(var(2), a.yaw_floor_sigma_rad * a.yaw_floor_sigma_rad);
     c.p.block<3, 3>(T, T) = e * var.asDiagonal() * e.transpose();
-    c.aligned = true;
     aid_on_received(s, r.t_s);
     aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kFused);
+  };
+  if (!c.aligned) {
+    align();
+    c.aligned = true;
     if (first) emit(r.t_s, EventType::kAligned, AidKind::kAttitude);
     return FusionOutcome::kFused;
   }
@@ -538,6 +543,18 @@ FusionOutcome Eskf::apply_attitude(Core& c, const MeasurementRecord& r, bool fir
   if (a.yaw_floor_sigma_rad > 0.0) {
     const Eigen::Matrix<double, 1, kAugSize> h_yaw = lin.h.row(2);
     lin.r(2, 2) = floor_noise(h_yaw * c.p * h_yaw.transpose(), lin.r(2, 2), a.yaw_floor_sigma_rad);
+  }
+  // A large innovation that the covariance still explains (after an IMU gap the aircraft may have
+  // rolled through a turn unseen) is beyond the small-angle model: one linear update would turn a
+  // roll-and-yaw error into a wrong pitch. Re-align on the AHRS instead, as at start-up.
+  if (a.realign_innovation_rad > 0.0 && lin.y.norm() > a.realign_innovation_rad) {
+    const Eigen::Matrix3d s_cov = lin.h * c.p * lin.h.transpose() + lin.r;
+    const double d2 = lin.y.dot(s_cov.ldlt().solve(lin.y));
+    if (std::isfinite(d2) && d2 <= thresholds(AidKind::kAttitude).gate) {
+      align();
+      emit(r.t_s, EventType::kAttitudeRealigned, AidKind::kAttitude, lin.y.norm());
+      return FusionOutcome::kReset;
+    }
   }
   FusionOutcome o = kalman_update<3>(c, AidKind::kAttitude, lin.y, lin.h, lin.r, r.z, r.t_s, a.aid.gate_enabled);
   if (o == FusionOutcome::kRejectedGate) aid_on_outcome(s, a.aid, r.t_s, o);

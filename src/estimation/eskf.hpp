@@ -31,6 +31,9 @@ struct AttitudeAidConfig {
   // filter's yaw variance never drops below this (0 disables) — it never claims more heading
   // knowledge than the compass/AHRS can give, and the heading error stays correlated.
   double yaw_floor_sigma_rad = 2.0 * kDegToRad;
+  // Innovations above this (that the gate still accepts) re-align the attitude instead of a
+  // small-angle update (0 disables).
+  double realign_innovation_rad = 10.0 * kDegToRad;
 };
 
 struct AltitudeAidConfig {
@@ -106,6 +109,7 @@ enum class EventType : uint8_t {
   kEstimateValid,
   kMeasurementTooLate,   // older than the history buffer
   kCovarianceRepaired,   // non-finite or non-positive variance fixed
+  kAttitudeRealigned,    // a large, covariance-consistent AHRS innovation reset the attitude (value: rad)
 };
 const char* to_string(EventType e);
 

@@ -24,7 +24,9 @@ struct ImuNoise {
 
 // Uncertainty added while bridging an IMU gap at constant velocity (sample missing or late).
 struct GapNoise {
-  double accel_sigma_mps2 = 2.0;   // manoeuvring a fixed wing without measurements
+  // A fixed wing manoeuvring unseen: a 35 deg banked turn is 6.9 m/s^2 of lateral acceleration, so a
+  // gap during a turn leaves a velocity error of that order times the gap (live: a link outage).
+  double accel_sigma_mps2 = 6.0;
   double rate_sigma_radps = 0.1;
 };
 

@@ -1,5 +1,6 @@
 #include "service/recorder.hpp"
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <stdexcept>
@@ -68,8 +69,25 @@ void Recorder::finish() {
     dataset::write_imu_csv(dir_ / "imu.csv", imu_);
     dataset::write_frames_csv(dir_ / "frames.csv", frames_);
     {
+      // Truth at the frame times (as a simulated dataset has it), interpolated from the stream.
       std::lock_guard lock(truth_mutex_);
-      if (!truth_.empty()) dataset::write_truth_csv(dir_ / "truth.csv", truth_);
+      std::vector<dataset::TruthRecord> at_frames;
+      for (const auto& f : frames_) {
+        const auto it = std::lower_bound(truth_.begin(), truth_.end(), f.t_s,
+                                         [](const dataset::TruthRecord& t, double v) { return t.t_s < v; });
+        if (it == truth_.begin() || it == truth_.end()) continue;
+        const auto& a = *(it - 1);
+        const auto& b = *it;
+        if (b.t_s - a.t_s > 1.0) continue;  // no truth across a gap
+        const double u = (f.t_s - a.t_s) / (b.t_s - a.t_s);
+        dataset::TruthRecord t = u < 0.5 ? a : b;
+        t.t_s = f.t_s;
+        t.position.lat_deg = a.position.lat_deg + u * (b.position.lat_deg - a.position.lat_deg);
+        t.position.lon_deg = a.position.lon_deg + u * (b.position.lon_deg - a.position.lon_deg);
+        t.position.alt_m = a.position.alt_m + u * (b.position.alt_m - a.position.alt_m);
+        at_frames.push_back(t);
+      }
+      if (!at_frames.empty()) dataset::write_truth_csv(dir_ / "truth.csv", at_frames);
     }
     std::ofstream g(dir_ / "gps_input.csv");
     g << "t_s,lat_deg,lon_deg,alt_m,horiz_accuracy_m,fix_type,satellites,confidence,source\n";
