@@ -619,6 +619,12 @@ TEST(FcLinkLoopback, ServesAnAutopilotOverUdpWithSigning) {
     EXPECT_NEAR(h.lat_deg, 46.5, 1e-5);
     ++hints;
   };
+  std::atomic<int> sim_poses{0};
+  std::atomic<double> sim_pose_lat{0.0};
+  cb.ingest.on_sim_pose = [&](const SimPoseSample& p) {
+    sim_pose_lat.store(p.lat_deg);
+    ++sim_poses;
+  };
   FcLink fcl(cfg, std::make_unique<link::UdpTransport>(link::UdpConfig{"127.0.0.1", port, false}), cb,
              [](const TimeSample&) { return std::optional<GpsOutput>(good_output()); },
              [] { return TelemetryValues{2.0f, 31.5f, 0.0f}; });
@@ -636,9 +642,9 @@ TEST(FcLinkLoopback, ServesAnAutopilotOverUdpWithSigning) {
   bool sent_setup = false;
   uint64_t sig_ts = mavlink::signing_timestamp_from_unix_us(
       static_cast<uint64_t>(to_unix_us(std::chrono::system_clock::now())));
-  auto send_signed = [&](const auto& msg, uint8_t seq) {
+  auto send_signed = [&](const auto& msg, uint8_t seq, uint8_t sysid = 1) {
     const mavlink::SignParams sp{&key, 0, ++sig_ts};
-    const auto f = mavlink::encode(msg, {seq, 1, 1}, &sp);
+    const auto f = mavlink::encode(msg, {seq, sysid, 1}, &sp);
     ::sendto(peer, f.data.data(), f.size, 0, reinterpret_cast<sockaddr*>(&from), fl);
   };
   const auto t0 = std::chrono::steady_clock::now();
@@ -681,6 +687,19 @@ TEST(FcLinkLoopback, ServesAnAutopilotOverUdpWithSigning) {
       // An unsigned frame must be dropped when signing is on.
       const auto uf = mavlink::encode(hb, {2, 1, 1});
       ::sendto(peer, uf.data.data(), uf.size, 0, reinterpret_cast<sockaddr*>(&from), fl);
+      // The true pose from our autopilot's simulator is taken; one from another system, or one with
+      // a NaN attitude, is not.
+      mavlink::SimState ss;
+      ss.lat_int = 467000000;
+      ss.lon_int = 102500000;
+      ss.alt = 2000.0f;
+      send_signed(ss, 3);
+      mavlink::SimState other = ss;
+      other.lat_int = 100000000;
+      send_signed(other, 0, 7);
+      mavlink::SimState broken = ss;
+      broken.roll = std::nanf("");
+      send_signed(broken, 4);
     }
   }
   const auto status = fcl.status();
@@ -701,7 +720,73 @@ TEST(FcLinkLoopback, ServesAnAutopilotOverUdpWithSigning) {
   ASSERT_TRUE(ack);
   EXPECT_EQ(ack->result, MAV_RESULT_ACCEPTED);
   EXPECT_EQ(hints.load(), 1);
+  EXPECT_EQ(sim_poses.load(), 1);
+  EXPECT_NEAR(sim_pose_lat.load(), 46.7, 1e-9);
+  EXPECT_EQ(status["ingest"]["sim_pose_dropped"], 1);
+  EXPECT_GE(status["autopilot"]["frames_from_others"].get<int>(), 1);  // counted, not used
   EXPECT_EQ(status["signing"]["unsigned_dropped"], 1);
   EXPECT_EQ(status["autopilot"]["alive"], true);
   EXPECT_EQ(status["commands"]["hints_accepted"], 1);
+}
+
+// UDP listen mode: once the autopilot is heard, GPS_INPUT goes to it only, even when a ground
+// station on the same port is the latest sender.
+TEST(FcLinkLoopback, UdpListenPinsRepliesToTheAutopilot) {
+  FcConfig cfg;
+  cfg.request_streams = false;
+  auto transport = std::make_unique<link::UdpTransport>(link::UdpConfig{"127.0.0.1", 0, true});
+  link::UdpTransport* udp = transport.get();
+  FcLink fcl(cfg, std::move(transport), {}, [](const TimeSample&) { return std::optional<GpsOutput>(good_output()); },
+             [] { return TelemetryValues{}; });
+  fcl.start();
+  int port = 0;
+  for (int i = 0; i < 100 && (port = udp->local_port()) == 0; ++i) std::this_thread::sleep_for(10ms);
+  ASSERT_GT(port, 0);
+  auto make_peer = [] {
+    const int fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_NONBLOCK, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    return fd;
+  };
+  const int autopilot = make_peer(), gcs = make_peer();
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  to.sin_port = htons(static_cast<uint16_t>(port));
+  auto send_hb = [&](int fd, uint8_t sysid, uint8_t compid, uint8_t type) {
+    mavlink::Heartbeat hb;
+    hb.type = type;
+    hb.autopilot = type == MAV_TYPE_GCS ? MAV_AUTOPILOT_INVALID : MAV_AUTOPILOT_ARDUPILOTMEGA;
+    hb.mavlink_version = 3;
+    const auto f = mavlink::encode(hb, {0, sysid, compid});
+    ::sendto(fd, f.data.data(), f.size, 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+  };
+  auto count_gps = [](int fd) {
+    int n = 0;
+    mavlink::Parser parser;
+    std::array<uint8_t, 2048> buf;
+    for (;;) {
+      const ssize_t r = ::recv(fd, buf.data(), buf.size(), 0);
+      if (r <= 0) break;
+      parser.push(std::span<const uint8_t>(buf.data(), static_cast<std::size_t>(r)),
+                  [&](const mavlink::Frame& f) { n += f.msgid == mavlink::GpsInput::kId; });
+    }
+    return n;
+  };
+  send_hb(autopilot, 1, 1, MAV_TYPE_FIXED_WING);
+  std::this_thread::sleep_for(200ms);
+  int to_autopilot = count_gps(autopilot), to_gcs = 0;
+  for (int i = 0; i < 12; ++i) {  // the ground station keeps talking on the same port
+    send_hb(gcs, 255, 190, MAV_TYPE_GCS);
+    std::this_thread::sleep_for(100ms);
+    to_autopilot += count_gps(autopilot);
+    to_gcs += count_gps(gcs);
+  }
+  fcl.stop();
+  ::close(autopilot);
+  ::close(gcs);
+  EXPECT_GE(to_autopilot, 10);
+  EXPECT_EQ(to_gcs, 0);
 }

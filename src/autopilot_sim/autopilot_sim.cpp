@@ -251,7 +251,7 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
   double next_report_s = 0.0, next_truth_log_s = 0.0, next_heartbeat_s = 0.0, next_cloud_s = 0.0;
   int last_plan_index = model.state().plan_index;
   std::vector<int> items_reached(plan.size(), 0);
-  double max_offtrack_m = 0.0;
+  std::vector<double> route_distance_m;  // 10 Hz
 
   auto handle = [&](const Incoming& in, double now_sim) {
     const Frame& f = in.frame;
@@ -566,16 +566,16 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
       std::snprintf(line, sizeof line, "%.3f,%.8f,%.8f,%.2f,%.3f,%.3f,%.3f\n", t, lla.lat_deg, lla.lon_deg, lla.alt_m,
                     geo::rad2deg(e.roll), geo::rad2deg(e.pitch), geo::rad2deg(e.yaw));
       truth_csv << line;
-      // Off-track: distance from the truth to the planned leg it flies (route tracking with --navigate).
-      if (plan.size() >= 2 && s.plan_index >= 0 && s.plan_index < static_cast<int>(plan.size())) {
-        const int to = s.plan_index, from = (to + static_cast<int>(plan.size()) - 1) % static_cast<int>(plan.size());
-        if (plan[to].orbit_radius_m <= 0 && plan[from].orbit_radius_m <= 0) {
-          const Eigen::Vector2d a = plan[from].ne_m, b = plan[to].ne_m, p = s.p_ned_m.head<2>();
+      // How far the aircraft is from its route (the nearest leg of the closed waypoint loop).
+      if (plan.size() >= 2) {
+        double best = 1e300;
+        for (std::size_t i = 0; i < plan.size(); ++i) {
+          const Eigen::Vector2d a = plan[i].ne_m, b = plan[(i + 1) % plan.size()].ne_m, p = s.p_ned_m.head<2>();
           const Eigen::Vector2d ab = b - a;
           const double u = ab.squaredNorm() > 1 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
-          // Only mid-leg (turns overshoot by design).
-          if (u > 0.2 && u < 0.8) max_offtrack_m = std::max(max_offtrack_m, (p - (a + u * ab)).norm());
+          best = std::min(best, (p - (a + u * ab)).norm());
         }
+        route_distance_m.push_back(best);
       }
     }
     if (s.plan_index != last_plan_index) {
@@ -608,7 +608,12 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
   score["navigate_on_gps_input"] = c.navigate_on_gps_input;
   int reached = 0;
   for (int n : items_reached) reached += n > 0;
-  score["route"] = {{"items", plan.size()}, {"items_reached", reached}, {"max_offtrack_m", max_offtrack_m}};
+  std::sort(route_distance_m.begin(), route_distance_m.end());
+  const auto at = [&](double q) {
+    return route_distance_m.empty() ? 0.0 : route_distance_m[static_cast<std::size_t>(q * static_cast<double>(route_distance_m.size() - 1))];
+  };
+  score["route"] = {{"items", plan.size()}, {"items_reached", reached}, {"distance_p95_m", at(0.95)},
+                    {"distance_max_m", at(1.0)}};
   score["flown_s"] = flown_s;
   std::ofstream(c.out_dir / "score.json") << score.dump(2) << "\n";
   spdlog::info("autopilot-sim: {} GPS_INPUT messages; within 20 m {:.1f} %, median {:.1f} m; score in {}",

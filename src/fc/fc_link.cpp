@@ -186,7 +186,11 @@ void FcLink::handle_frame(const mavlink::Frame& f, const TimeSample& arrival) {
         info = tracker_.autopilot();
       }
       if (ev == AutopilotEvent::kFound) last_autopilot_seq_.reset();
-      if (info) handle_autopilot_event(ev, *info);
+      // Reported from the housekeeping thread, with the losses, so on_autopilot has one caller.
+      if (ev != AutopilotEvent::kNone) {
+        std::lock_guard lock(state_mutex_);
+        pending_autopilot_event_ = ev;
+      }
       break;
     }
     case CommandLong::kId: {
@@ -246,7 +250,10 @@ void FcLink::handle_frame(const mavlink::Frame& f, const TimeSample& arrival) {
       break;
   }
 
-  if (from_autopilot(f, t_s)) ingest_.on_frame(f, arrival);
+  if (from_autopilot(f, t_s)) {
+    link_->pin_peer_to_last_sender();  // UDP listen: replies go to the autopilot, not to whoever sent last
+    ingest_.on_frame(f, arrival);
+  }
 }
 
 bool FcLink::from_autopilot(const mavlink::Frame& f, double t_s) {
@@ -351,9 +358,15 @@ void FcLink::housekeeping() {
       send_telemetry(now);
       next_telemetry = std::max(next_telemetry + 1.0 / cfg_.telemetry_hz, t_s + 0.5 / cfg_.telemetry_hz);
     }
-    AutopilotEvent ev;
+    AutopilotEvent ev, heard = AutopilotEvent::kNone;
     std::optional<AutopilotInfo> info;
     std::vector<StreamRequest> requests;
+    {
+      std::lock_guard lock(state_mutex_);
+      std::swap(heard, pending_autopilot_event_);
+      info = tracker_.autopilot();
+    }
+    if (heard != AutopilotEvent::kNone && info) handle_autopilot_event(heard, *info);  // found / regained
     {
       std::lock_guard lock(state_mutex_);
       ev = tracker_.poll(t_s);

@@ -62,7 +62,7 @@ struct TelemetryValues {
 struct FcCallbacks {
   IngestCallbacks ingest;  // reader thread
   std::function<void(const ReLocalizationHint&)> on_hint;            // reader thread
-  std::function<void(bool alive, const AutopilotInfo&)> on_autopilot;  // reader or housekeeping thread
+  std::function<void(bool alive, const AutopilotInfo&)> on_autopilot;  // housekeeping thread only
 };
 
 class FcLink {
@@ -132,6 +132,7 @@ class FcLink {
   mutable std::mutex state_mutex_;
   AutopilotTracker tracker_;
   StreamRequester requester_;
+  AutopilotEvent pending_autopilot_event_ = AutopilotEvent::kNone;  // heard by the reader, reported by housekeeping
 
   StatusTextOutbox statustext_;
 

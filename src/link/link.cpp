@@ -82,11 +82,12 @@ LinkStats Link::stats() const {
 }
 
 void Link::close_transport(const std::string& why) {
-  {
-    std::lock_guard lock(write_mutex_);
-    open_.store(false, std::memory_order_release);
-    transport_->close();
-  }
+  // Writers touch the transport only under write_mutex_ and while open_ is set: clear it, wait for
+  // a write in progress (a non-blocking syscall) to finish, then close outside the lock. Closing
+  // may block (a tty draining its output) and must never hold up the GPS_INPUT thread.
+  open_.store(false, std::memory_order_release);
+  { std::lock_guard lock(write_mutex_); }
+  transport_->close();
   broken_.store(false);
   if (!why.empty()) {
     disconnects_.fetch_add(1);
@@ -144,9 +145,12 @@ void Link::run() {
       on_idle_(arrival);
     }
     {
-      std::lock_guard lock(write_mutex_);
-      IoResult f = transport_->flush();
-      if (f.status == IoStatus::kClosed) broken_.store(true);
+      // A writer holding the lock flushes the tail itself before its frame: never wait for it here.
+      std::unique_lock lock(write_mutex_, std::try_to_lock);
+      if (lock.owns_lock()) {
+        IoResult f = transport_->flush();
+        if (f.status == IoStatus::kClosed) broken_.store(true);
+      }
     }
     if (r.status == IoStatus::kClosed || r.status == IoStatus::kError || broken_.load()) {
       const std::string why = !r.error.empty() ? r.error : "write failed";

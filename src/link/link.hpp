@@ -61,6 +61,9 @@ class Link {
   SendResult send(std::span<const uint8_t> frame);
 
   bool connected() const { return open_.load(std::memory_order_acquire); }
+  // From the bytes handler (reader thread): reply only to the sender of these bytes from now on
+  // (UDP listen: the autopilot). No effect on point-to-point transports.
+  void pin_peer_to_last_sender() { transport_->pin_peer_to_last_sender(); }
   LinkStats stats() const;
   std::string describe() const { return description_; }
 

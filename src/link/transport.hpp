@@ -40,6 +40,9 @@ class Transport {
   virtual IoResult write(std::span<const uint8_t> frame) = 0;
   // Pushes out the rest of a partially written frame, if any. Never blocks.
   virtual IoResult flush() { return {}; }
+  // Datagram transports that reply to whoever sent last: from now on reply only to the sender of
+  // the last datagram read (the autopilot), whoever else sends to the port. Reader thread only.
+  virtual void pin_peer_to_last_sender() {}
 };
 
 }  // namespace orthonav::link

@@ -47,6 +47,7 @@ std::string UdpTransport::open() {
       return "cannot listen on udp " + cfg_.host + ":" + std::to_string(cfg_.port) + ": " + detail::errno_text(errno) +
              (errno == EADDRINUSE ? " (another program, e.g. a ground station, holds the port)" : "");
     peer_len_ = 0;
+    pinned_ = false;
   } else {
     peer_ = addr;
     peer_len_ = len;
@@ -82,12 +83,27 @@ IoResult UdpTransport::read(std::span<uint8_t> buf, int timeout_ms) {
     return {IoStatus::kError, 0, "recvfrom: " + detail::errno_text(errno)};
   }
   if (cfg_.listen) {
-    // Reply to the latest sender: a peer that restarted on a new port is followed.
+    // Until the autopilot is known, reply to the latest sender; then only to the autopilot (the
+    // link pins it on each of its frames, so an autopilot that restarts on a new port is followed,
+    // and a ground station on the same port never takes GPS_INPUT over).
     std::lock_guard lock(peer_mutex_);
-    peer_ = from;
-    peer_len_ = from_len;
+    last_from_ = from;
+    last_from_len_ = from_len;
+    if (!pinned_) {
+      peer_ = from;
+      peer_len_ = from_len;
+    }
   }
   return {IoStatus::kOk, static_cast<std::size_t>(n), {}};
+}
+
+void UdpTransport::pin_peer_to_last_sender() {
+  if (!cfg_.listen) return;
+  std::lock_guard lock(peer_mutex_);
+  if (last_from_len_ == 0) return;
+  peer_ = last_from_;
+  peer_len_ = last_from_len_;
+  pinned_ = true;
 }
 
 IoResult UdpTransport::write(std::span<const uint8_t> frame) {

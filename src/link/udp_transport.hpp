@@ -30,6 +30,7 @@ class UdpTransport final : public Transport {
   bool is_open() const override { return fd_.valid(); }
   IoResult read(std::span<uint8_t> buf, int timeout_ms) override;
   IoResult write(std::span<const uint8_t> frame) override;
+  void pin_peer_to_last_sender() override;
 
   // The local port actually bound (useful with port 0 in tests).
   int local_port() const;
@@ -41,6 +42,9 @@ class UdpTransport final : public Transport {
   mutable PiMutex peer_mutex_;
   sockaddr_storage peer_{};
   socklen_t peer_len_ = 0;  // 0: no peer known yet (listen mode before the first datagram)
+  sockaddr_storage last_from_{};
+  socklen_t last_from_len_ = 0;
+  bool pinned_ = false;     // listen: the peer is the autopilot, not the latest sender
 };
 
 // Resolves host:port (numeric or name) for a datagram or stream socket; "" on success else the reason.

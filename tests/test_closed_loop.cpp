@@ -1,0 +1,184 @@
+// `orthonav run` in closed loop against `orthonav autopilot-sim`, in real time, over the bundled
+// Ftan orthophoto: the aircraft's camera is rendered at the simulator's true pose (SIM_STATE), the
+// autopilot streams RAW_IMU/ATTITUDE/SCALED_PRESSURE as ArduPlane does, and scores every GPS_INPUT
+// it receives against its truth. These are the live service's acceptance flights (issue: the
+// aircraft runs what replay runs); each prints its figures.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "replay/replay.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kMap = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
+const std::string kDemoRoute = std::string(ORTHONAV_SOURCE_DIR) + "/data/demo_route.csv";
+const std::string kTriangle = std::string(ORTHONAV_SOURCE_DIR) + "/tests/data/triangle_route.csv";
+const std::string kCli = ORTHONAV_CLI;
+
+int port_for(int k) { return 21000 + static_cast<int>(::getpid() % 4000) * 4 + k; }
+
+struct Flight {
+  nlohmann::json score;   // autopilot-sim's score.json
+  nlohmann::json status;  // orthonav run's final status
+  fs::path dir;
+};
+
+// Starts the simulated autopilot, then `orthonav run` against it; both finish by themselves.
+Flight fly(const std::string& name, int port, const std::string& sim_args, const std::string& run_args, double seconds) {
+  Flight f;
+  f.dir = fs::temp_directory_path() / ("orthonav_closed_loop_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(f.dir);
+  fs::create_directories(f.dir);
+  const std::string d = f.dir.string();
+  std::ostringstream cmd;
+  cmd << "cd " << d << " && (" << kCli << " autopilot-sim --map " << kMap << " --duration-s " << seconds
+      << " --ground-elevation-m 1650 --listen tcp://127.0.0.1:" << port << " --out " << d << "/sim " << sim_args
+      << " > sim.out 2> sim.err & SIM=$!; sleep 0.3; " << kCli << " run --fc tcp://127.0.0.1:" << port
+      << " --camera render:" << kMap << ",season=1.0,seed=5 --map " << kMap << " --ground-elevation-m 1650"
+      << " --status-every-s 0 --duration-s " << seconds + 8 << " " << run_args << " > run.out 2> run.err; wait $SIM)";
+  const int rc = std::system(cmd.str().c_str());
+  EXPECT_EQ(rc, 0) << "closed-loop flight '" << name << "' failed; logs in " << d;
+  std::ifstream s(f.dir / "sim" / "score.json");
+  if (s) f.score = nlohmann::json::parse(s);
+  std::ifstream r(f.dir / "run.out");
+  for (std::string line; std::getline(r, line);) {
+    if (line.find("final_status") != std::string::npos) f.status = nlohmann::json::parse(line)["final_status"];
+  }
+  return f;
+}
+
+void print(const std::string& name, const Flight& f) {
+  const auto& s = f.score;
+  std::printf("[closed loop %s] %d GPS_INPUT, within 10/20/50 m %.1f/%.1f/%.1f %%, median %.2f m, p95 %.1f m, max %.1f m, "
+              "calib 1x/2x %.0f/%.0f %%, rate %.2f Hz, gap p50/p99/max %.1f/%.1f/%.1f ms, age p50 %.1f ms\n",
+              name.c_str(), s.value("frames", 0), 100 * s.value("within_10m", 0.0), 100 * s.value("within_20m", 0.0),
+              100 * s.value("within_50m", 0.0), s.value("median_m", 0.0), s.value("p95_m", 0.0), s.value("max_m", 0.0),
+              100 * s.value("calib_1x", 0.0), 100 * s.value("calib_2x", 0.0), s.value("rate_hz", 0.0),
+              s.value("gap_p50_ms", 0.0), s.value("gap_p99_ms", 0.0), s.value("gap_max_ms", 0.0), s.value("age_p50_ms", 0.0));
+  if (f.status.contains("estimator")) {
+    const auto& e = f.status["estimator"];
+    std::printf("[closed loop %s] nav %s; latency %s; camera %s\n", name.c_str(), e["nav"].dump().c_str(),
+                e["latency"].dump().c_str(), f.status.value("camera", nlohmann::json{}).dump().c_str());
+  }
+}
+
+}  // namespace
+
+// 130 s over the demo route (90 and 180 degree turns), a 12 s cloud span and a 6 s link outage
+// (IMU, attitude, baro and the camera all vanish), then the recording of the same run replayed.
+TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
+  const Flight f = fly("demo", port_for(0), "--route " + kDemoRoute + " --seed 5 --blank 40:52 --outage 95:101", "--record rec",
+                       130.0);
+  print("demo", f);
+  ASSERT_TRUE(f.score.contains("within_20m")) << "no score.json in " << f.dir;
+  const auto& s = f.score;
+  EXPECT_GE(s["within_20m"].get<double>(), 0.95);
+  EXPECT_LE(s["median_m"].get<double>(), 5.0);
+  EXPECT_GE(s["rate_hz"].get<double>(), 9.5);  // 10 Hz configured: only the outage is missing
+  EXPECT_LE(s["gap_p99_ms"].get<double>(), 110.0);
+  ASSERT_EQ(s["outages"].size(), 1u);
+  EXPECT_LE(s["outages"][0]["sent_for_s_after_start"].get<double>(), 1.0);  // stops within 1 s...
+  const double resumed = s["outages"][0]["resumed_after_s"].get<double>();
+  EXPECT_GE(resumed, 0.0);  // ...and comes back
+  EXPECT_LE(resumed, 2.0);
+  // 1 Hz ground-station telemetry and alerts reached the autopilot's side of the link.
+  EXPECT_GE(s["named_value_float"].value("gps_conf", 0), 110);
+  EXPECT_GE(s["named_value_float"].value("sat_match", 0), 110);
+  EXPECT_GE(s["statustexts"].get<int>(), 1);
+  ASSERT_TRUE(f.status.contains("estimator"));
+  EXPECT_EQ(f.status["estimator"]["init_source"], "autopilot GPS_RAW_INT");
+  EXPECT_GT(f.status["estimator"]["nav"]["fixes_fused"].get<int>(), 20);
+  EXPECT_EQ(f.status["fc"]["ingest"]["imu_msgid"], 27);  // HIGHRES_IMU refused: RAW_IMU, as on ArduPlane
+
+  // The recording replayed offline (the same pipeline, matching in line): close to the live run.
+  const auto report = orthonav::replay::replay_dataset(f.dir / "rec", f.dir / "replay", {});
+  ASSERT_TRUE(report.has_truth);
+  std::printf("[closed loop demo] replay of the recording: %d frames, within 20 m %.1f %% (live %.1f %%), median %.2f m "
+              "(live %.2f m), max %.1f m\n",
+              report.score.frames, 100 * report.score.within_20m, 100 * s["within_20m"].get<double>(), report.score.median_m,
+              s["median_m"].get<double>(), report.score.max_m);
+  EXPECT_GE(report.score.within_20m, 0.9);
+  EXPECT_LE(std::fabs(report.score.median_m - s["median_m"].get<double>()), 2.0);
+}
+
+// The same kind of flight, but the autopilot steers on the GPS_INPUT it gets: estimation errors move
+// the aircraft. A triangle with turns sharper than 120 degrees, flown all the way round.
+TEST(ClosedLoop, NavigatingOnGpsInputCompletesItsRoute) {
+  const Flight f = fly("navigate", port_for(1), "--route " + kTriangle + " --seed 6 --blank 60:70 --navigate-on-gps-input",
+                       "", 130.0);
+  print("navigate", f);
+  ASSERT_TRUE(f.score.contains("route"));
+  const auto& route = f.score["route"];
+  EXPECT_EQ(route["items_reached"], route["items"]);  // every waypoint reached
+  // Distance from the route: the guidance overshoots turns this sharp by design (the same route
+  // steered on the truth, `orthonav simulate --seed 6`, measured p95 131 m, max 159 m).
+  EXPECT_LE(route["distance_p95_m"].get<double>(), 150.0);
+  EXPECT_GE(f.score["within_20m"].get<double>(), 0.95);
+  EXPECT_LE(f.score["median_m"].get<double>(), 5.0);
+}
+
+// Started 2 km from where the aircraft really is, with no GPS at all: the matcher cannot confirm the
+// position; the operator's hint (150 m off) is ACKed and the search around it re-anchors.
+TEST(ClosedLoop, OperatorHintAfterA2kmDisplacementIsAckedAndReanchors) {
+  // 2 km north of the demo route's first waypoint.
+  const std::string init = "46.806878,10.234927,2050";
+  const Flight f = fly("hint", port_for(2), "--route " + kDemoRoute + " --seed 7 --gps-jam-at 0 --hint-at 20:150 --score-after-s 45",
+                       "--init " + init, 75.0);
+  print("hint", f);
+  ASSERT_TRUE(f.score.contains("hints"));
+  ASSERT_EQ(f.score["hints"].size(), 1u);
+  const auto& h = f.score["hints"][0];
+  ASSERT_TRUE(h.contains("ack_result")) << "the hint was never acknowledged";
+  EXPECT_EQ(h["ack_result"], 0);  // MAV_RESULT_ACCEPTED
+  EXPECT_LE(h["ack_after_s"].get<double>(), 1.0);
+  EXPECT_EQ(f.status["estimator"]["init_source"], "--init");  // never the autopilot's 0,0 position
+  EXPECT_GE(f.score["within_20m"].get<double>(), 0.9);  // from 25 s after the hint
+  EXPECT_LE(f.score["median_m"].get<double>(), 10.0);
+}
+
+// No GPS ever and no --init: nothing is sent (not the autopilot's 0 N 0 E) until a hint arrives,
+// then GPS_INPUT starts from the hint.
+TEST(ClosedLoop, WithoutAnyStartPositionNothingIsSentUntilAHint) {
+  const Flight f = fly("nostart", port_for(3), "--route " + kDemoRoute + " --seed 8 --gps-jam-at 0 --hint-at 10:100", "", 30.0);
+  print("nostart", f);
+  std::ifstream csv(f.dir / "sim" / "gps_input.csv");
+  std::string line;
+  std::getline(csv, line);
+  double first_t = -1.0;
+  int n = 0;
+  double worst_m = 0.0;
+  while (std::getline(csv, line)) {
+    std::stringstream ss(line);
+    std::string t, lat, lon, alt, acc, fix, sats, err;
+    std::getline(ss, t, ',');
+    std::getline(ss, lat, ',');
+    std::getline(ss, lon, ',');
+    std::getline(ss, alt, ',');
+    std::getline(ss, acc, ',');
+    std::getline(ss, fix, ',');
+    std::getline(ss, sats, ',');
+    std::getline(ss, err, ',');
+    if (first_t < 0) first_t = std::stod(t);
+    worst_m = std::max(worst_m, std::stod(err));
+    EXPECT_GT(std::fabs(std::stod(lat)), 1.0);  // never 0 N 0 E
+    ++n;
+  }
+  EXPECT_GT(n, 100);
+  EXPECT_GE(first_t, 10.0);  // nothing before the hint
+  EXPECT_LE(first_t, 11.5);
+  EXPECT_LE(worst_m, 600.0);  // a hint-level estimate, searching around the hint
+  EXPECT_EQ(f.status["estimator"]["init_source"], "operator hint");
+}
