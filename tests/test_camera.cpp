@@ -274,3 +274,31 @@ TEST(CameraSources, RenderedFromTheSimulatorPoseOnlyWhileThePoseIsFresh) {
   pose_t.store(mono() - 5.0);  // the simulator went quiet: no pose, no frame
   for (int i = 0; i < 3; ++i) EXPECT_EQ(src->read(f, 200).status, ReadStatus::kTimeout);
 }
+
+// A camera that stays open but delivers nothing (a stalled driver) is closed and opened again.
+TEST(CaptureThread, SilentCameraIsReopened) {
+  class Silent final : public FrameSource {
+   public:
+    std::string describe() const override { return "silent"; }
+    std::string open() override {
+      ++opens;
+      return {};
+    }
+    void close() override {}
+    ReadResult read(CapturedFrame&, int timeout_ms) override {
+      std::this_thread::sleep_for(std::chrono::milliseconds(timeout_ms));
+      return {ReadStatus::kTimeout, {}};
+    }
+    std::atomic<int> opens{0};
+  };
+  auto src = std::make_unique<Silent>();
+  Silent* raw = src.get();
+  FrameQueue q;
+  CaptureThread cap(std::move(src), CameraConfig{}, mono, q);
+  cap.start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(6000));
+  cap.stop();
+  EXPECT_GE(cap.stats().stalls, 1u);
+  EXPECT_GE(raw->opens.load(), 2);
+  EXPECT_EQ(cap.stats().frames, 0u);
+}

@@ -321,7 +321,7 @@ TEST_F(PeerTest, UdpGpsInputTelemetryCommandsAndTlog) {
   ASSERT_FALSE(v.empty());
   expect_wire_exact(v);
 
-  // Initialised from the autopilot's GLOBAL_POSITION_INT; GPS_INPUT at 10 Hz, no gap over 200 ms.
+  // Initialised from the autopilot's GPS fix; GPS_INPUT at 10 Hz, no gap over 200 ms.
   ASSERT_GT(v["gps_input"].size(), 0u) << orth->err();
   const double first = v["gps_input"][0]["t"].get<double>();
   const Gaps g = gps_gaps(v, first, 1e9);
@@ -352,10 +352,12 @@ TEST_F(PeerTest, UdpGpsInputTelemetryCommandsAndTlog) {
   }
   for (const auto& x : v["named_value_float"]) {
     if (x["name"] == "gps_conf" && x["t"].get<double>() > first + 0.5) {
-      EXPECT_EQ(x["value"].get<double>(), 2.0);  // MEDIUM: dead reckoning from a fresh fix
+      // The filter's E5 mapping: HIGH while the start fix is recent, at worst MEDIUM within this run.
+      EXPECT_GE(x["value"].get<double>(), 1.0);
+      EXPECT_LE(x["value"].get<double>(), 2.0);
     }
     if (x["name"] == "sat_match") {
-      EXPECT_EQ(x["value"].get<double>(), 0.0);  // no matcher in the baseline: inactive
+      EXPECT_EQ(x["value"].get<double>(), 0.0);  // no map: matching inactive
     }
   }
   ASSERT_GE(v["heartbeats"].size(), 6u);
@@ -406,7 +408,9 @@ TEST_F(PeerTest, UdpGpsInputTelemetryCommandsAndTlog) {
 
   // orthonav's own view: every counter visible, nothing dropped.
   const auto& fc = final_status_["fc"];
-  EXPECT_EQ(final_status_["estimator"]["init_source"], "autopilot GLOBAL_POSITION_INT");
+  // The peer sends GPS_RAW_INT with a 3D fix but no EKF_STATUS_REPORT: GLOBAL_POSITION_INT is not
+  // trusted for the start (an autopilot without an origin reports 0, 0), the receiver's fix is.
+  EXPECT_EQ(final_status_["estimator"]["init_source"], "autopilot GPS_RAW_INT");
   EXPECT_EQ(fc["parser"]["bad_crc"], 0);
   EXPECT_EQ(fc["gps_input"]["dropped_invalid"], 0);
   EXPECT_EQ(fc["gps_input"]["gaps_over_200ms"], 0);

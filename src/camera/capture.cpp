@@ -108,11 +108,25 @@ void CaptureThread::run() {
       }
       opens_.fetch_add(1);
       open_.store(true);
+      last_frame_or_open_t_s_ = clock_();
       spdlog::info("camera: {} open", description_);
     }
     CapturedFrame f;
     const ReadResult r = source_->read(f, 100);
-    if (r.status == ReadStatus::kTimeout) continue;
+    if (r.status == ReadStatus::kTimeout) {
+      // Open but silent (a stalled driver, an unplugged USB camera that did not report it): re-open.
+      const double now = clock_();
+      if (last_frame_or_open_t_s_ < 0) last_frame_or_open_t_s_ = now;
+      if (now - last_frame_or_open_t_s_ > kStallReopenS) {
+        stalls_.fetch_add(1);
+        spdlog::warn("camera: {}: no frame for {:.0f} s; re-opening", description_, kStallReopenS);
+        source_->close();
+        open_.store(false);
+        last_frame_or_open_t_s_ = -1.0;
+      }
+      continue;
+    }
+    last_frame_or_open_t_s_ = clock_();
     if (r.status != ReadStatus::kFrame) {
       (r.status == ReadStatus::kEnd ? ends_ : errors_).fetch_add(1);
       spdlog::warn("camera: {}: {}; re-opening", description_, r.error);
@@ -145,8 +159,10 @@ CaptureStats CaptureThread::stats() const {
   s.open_failures = open_failures_.load();
   s.ends = ends_.load();
   s.errors = errors_.load();
+  s.stalls = stalls_.load();
   s.open = open_.load();
   s.last_frame_t_s = last_t_s_.load();
+  s.source_cpu_s = source_->cpu_s();
   return s;
 }
 
@@ -154,7 +170,7 @@ nlohmann::json to_json(const CaptureStats& s) {
   return {{"frames", s.frames},           {"decimated", s.decimated},         {"dropped_size", s.dropped_size},
           {"dropped_dark", s.dropped_dark}, {"dropped_order", s.dropped_order}, {"dropped_queue", s.dropped_queue},
           {"opens", s.opens},             {"open_failures", s.open_failures}, {"ends", s.ends},
-          {"errors", s.errors},           {"open", s.open}};
+          {"errors", s.errors},           {"stalls", s.stalls},               {"open", s.open},                   {"source_cpu_s", s.source_cpu_s}};
 }
 
 }  // namespace orthonav::camera

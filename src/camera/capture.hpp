@@ -45,8 +45,10 @@ struct CaptureStats {
   std::uint64_t dropped_order = 0;   // exposure not after the previous frame's
   std::uint64_t dropped_queue = 0;   // pushed out of the queue by newer frames
   std::uint64_t opens = 0, open_failures = 0, ends = 0, errors = 0;
+  std::uint64_t stalls = 0;          // open but no frame for 5 s: re-opened
   bool open = false;
   double last_frame_t_s = -1.0;      // exposure time of the last frame handed on (-1: none)
+  double source_cpu_s = 0.0;         // CPU the source spent making frames (a rendered camera)
 };
 
 class CaptureThread {
@@ -71,7 +73,9 @@ class CaptureThread {
   std::atomic<bool> running_{false};
   std::thread thread_;
   std::atomic<std::uint64_t> frames_{0}, decimated_{0}, dropped_size_{0}, dropped_dark_{0}, dropped_order_{0},
-      opens_{0}, open_failures_{0}, ends_{0}, errors_{0};
+      opens_{0}, open_failures_{0}, ends_{0}, errors_{0}, stalls_{0};
+  static constexpr double kStallReopenS = 5.0;
+  double last_frame_or_open_t_s_ = -1.0;  // capture thread only
   std::atomic<bool> open_{false};
   std::atomic<double> last_t_s_{-1.0};
   double last_kept_t_s_ = -1e300;

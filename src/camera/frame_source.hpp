@@ -37,6 +37,9 @@ class FrameSource {
   virtual void close() = 0;
   // The next frame, waiting up to timeout_ms (a V4L2/GStreamer read may wait for the driver).
   virtual ReadResult read(CapturedFrame& out, int timeout_ms) = 0;
+  // CPU seconds the source itself spent making frames (a rendered camera; 0 for real cameras), so
+  // benchmarks can tell the simulator's camera from the pipeline. Thread-safe.
+  virtual double cpu_s() const { return 0.0; }
 };
 
 // A simulator's true pose (SITL SIM_STATE / SIMSTATE) as the render source needs it.

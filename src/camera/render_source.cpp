@@ -1,7 +1,9 @@
 // A camera for a simulated autopilot without Gazebo or a GPU: each frame is the product's own
 // renderer looking down from the true pose the simulator reports (SIM_STATE / SIMSTATE), through
 // the simulated sensor chain, stamped now. No fresh pose, no frame (the camera "stops").
+#include <atomic>
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <optional>
 #include <sstream>
@@ -46,6 +48,7 @@ class RenderSource final : public FrameSource {
     }
   }
   std::string describe() const override { return "render " + path_; }
+  double cpu_s() const override { return cpu_s_.load(); }
 
   std::string open() override {
     const auto& cam = o_.config.model;
@@ -75,6 +78,8 @@ class RenderSource final : public FrameSource {
     const Eigen::Quaterniond q = geo::quat_from_euler({pose->roll_rad, pose->pitch_rad, pose->yaw_rad});
     const auto& cam = o_.config.model;
     if (!renderer_) renderer_.emplace(*raster_, *frame_, cam, 0.0, 16);
+    timespec c0{};
+    ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
     cv::Mat radiance;
     if (pose->in_cloud) {
       radiance = sensor_->cloud_radiance(static_cast<int>(seq_));
@@ -82,6 +87,9 @@ class RenderSource final : public FrameSource {
       radiance = renderer_->render(sim::camera_pose(cam, p, q)).radiance_bgr;
     }
     out.image = sensor_->expose(radiance, now - t_first(now), Eigen::Vector2d::Zero(), static_cast<int>(seq_));
+    timespec c1{};
+    ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
+    cpu_s_.store(cpu_s_.load() + static_cast<double>(c1.tv_sec - c0.tv_sec) + 1e-9 * static_cast<double>(c1.tv_nsec - c0.tv_nsec));
     out.t_s = now;
     out.seq = ++seq_;
     return {};
@@ -103,6 +111,7 @@ class RenderSource final : public FrameSource {
   std::optional<double> t_first_;
   double next_t_ = 0.0;
   std::uint64_t seq_ = 0;
+  std::atomic<double> cpu_s_{0.0};
 };
 
 }  // namespace

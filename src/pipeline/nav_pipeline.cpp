@@ -77,10 +77,20 @@ void NavPipeline::on_altitude(const estimation::AltitudeInput& alt) {
 
 estimation::NavEstimate NavPipeline::estimate_at(double t_s) const { return filter_.estimate_at(t_s); }
 
-void NavPipeline::on_hint(double t_s, const geo::LatLon& hint) {
+bool NavPipeline::on_hint(double t_s, const geo::LatLon& hint, double hint_sigma_m) {
+  const auto now = filter_.gps_output(t_s);
+  // Clearly better (under half the hint's sigma) and not asking for help: the hint is not used.
+  if (now.valid && now.sigma_h_m < 0.5 * hint_sigma_m && !reloc_.searching()) {
+    char text[120];
+    std::snprintf(text, sizeof text, "hint not applied: the estimate (sigma %.0f m) is better than a %.0f m hint",
+                  now.sigma_h_m, hint_sigma_m);
+    events_.push_back({PipelineEvent::Kind::kHintReceived, t_s, text});
+    return false;
+  }
   const auto dr = filter_.estimate_at(t_s);
-  filter_.on_hint({t_s, hint, 200.0});
+  filter_.on_hint({t_s, hint, hint_sigma_m});
   reloc_.on_operator_hint(t_s, hint, {dr.position.lat_deg, dr.position.lon_deg});
+  return true;
 }
 
 void NavPipeline::on_frame(const estimation::FrameInput& frame) {

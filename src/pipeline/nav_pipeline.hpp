@@ -141,8 +141,10 @@ class NavPipeline final : public estimation::Estimator {
   void on_frame(const estimation::FrameInput& frame) override;
   estimation::NavEstimate estimate_at(double t_s) const override;
 
-  // Operator re-localization hint (MAV_CMD_USER_1).
-  void on_hint(double t_s, const geo::LatLon& hint);
+  // Operator re-localization hint (MAV_CMD_USER_1), hint_sigma_m DRMS (E5 MANUAL: 200 m). Taken
+  // (position override, search ±500 m around it) when the pipeline is re-localizing or its own
+  // estimate is not clearly better (sigma >= half the hint's); otherwise kept (false, an event).
+  bool on_hint(double t_s, const geo::LatLon& hint, double hint_sigma_m = 200.0);
   // Fuses the satellite fixes that are ready (async: finished on the worker; in line: due by t_s).
   // on_frame does this too; the live service also calls it between frames so fixes land early.
   void poll(double t_s);

@@ -122,7 +122,7 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   };
   fc_ = std::make_unique<fc::FcLink>(cfg_.fc, std::move(transport), std::move(cb), provider, telemetry);
 
-  if (!cfg_.camera.empty()) {
+  if (!cfg_.camera.empty() && !cfg_.imu_only) {
     camera::SourceOptions so;
     so.config = camera_cfg_;
     so.clock = [this] { return now_s(); };
@@ -211,6 +211,17 @@ void Service::handle(const Input& in) {
 
 void Service::on_imu(const fc::ImuSample& s) {
   last_imu_t_s_ = s.t_s;
+  if (!initialized_ && pending_start_) {
+    StartPosition sp = *pending_start_;
+    pending_start_.reset();
+    sp.t_s = s.t_s;
+    initialize(sp);
+    if (pending_hint_) {
+      const auto h = *pending_hint_;
+      pending_hint_.reset();
+      on_hint(h);
+    }
+  }
   if (!initialized_) return;
   estimation::ImuInput in;
   in.t_s = s.t_s;
@@ -261,14 +272,16 @@ void Service::on_altitude(const fc::AltitudeSample& s) {
   }
 }
 
-void Service::initialize(double t_s, const InitPosition& p, double sigma_m, const std::array<double, 3>& v_ned,
-                         const std::string& what) {
+void Service::initialize(const StartPosition& s) {
+  const InitPosition& p = s.p;
+  const double sigma_m = s.sigma_m;
+  const std::string& what = s.what;
   estimation::InitialFix fix;
-  fix.t_s = std::max(t_s, last_imu_t_s_);
+  fix.t_s = std::max(s.t_s, last_imu_t_s_);
   fix.position = {p.lat_deg, p.lon_deg, p.alt_msl_m};
   fix.sigma_h_m = sigma_m;
-  fix.v_ned_mps = Eigen::Vector3d(v_ned[0], v_ned[1], v_ned[2]);
-  fix.sigma_v_mps = (v_ned[0] == 0.0 && v_ned[1] == 0.0) ? 15.0 : 1.0;  // unknown velocity: a fixed wing flies ~25 m/s
+  fix.v_ned_mps = Eigen::Vector3d(s.v_ned[0], s.v_ned[1], s.v_ned[2]);
+  fix.sigma_v_mps = s.v_known ? 1.0 : 15.0;  // unknown: a fixed wing flies at ~25 m/s in some direction
   pipeline_->initialize(fix);
   if (last_att_) pipeline_->on_attitude({last_att_->t_s, last_att_->roll_rad, last_att_->pitch_rad, last_att_->yaw_rad});
   if (last_baro_) baro_offset_m_ = p.alt_msl_m - last_baro_->pressure_alt_m;
@@ -285,24 +298,35 @@ void Service::initialize(double t_s, const InitPosition& p, double sigma_m, cons
   fc_->post_statustext(MAV_SEVERITY_INFO, "orthonav: position initialised from " + what);
 }
 
+void Service::start_from(const StartPosition& s) {
+  constexpr double kImuFreshS = 0.2;
+  if (s.t_s - last_imu_t_s_ <= kImuFreshS) {
+    initialize(s);
+    return;
+  }
+  // A better source replaces a pending one of lower rank only if none is pending (first come).
+  if (!pending_start_) spdlog::info("service: start position from {} waits for the IMU stream", s.what);
+  if (!pending_start_ || s.what != "--init") pending_start_ = s;
+}
+
 void Service::on_fix(const fc::AutopilotFix& f) {
   if (initialized_) return;  // start-up only: once we feed GPS_INPUT, the autopilot's position is partly ours
   if (f.msgid == 0) {
-    initialize(f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, cfg_.init_sigma_m, {0, 0, 0}, "--init");
+    start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, cfg_.init_sigma_m, {0, 0, 0}, "--init"});
     return;
   }
+  if (pending_start_ && pending_start_->what == "--init") return;  // the operator's choice stands
   if (f.msgid == mavlink::GpsRawInt::kId) {
     // A real receiver's 3D fix (ingest drops fix_type < 3 and zero positions); never better than it says.
     const double sigma = std::max(f.sigma_h_m > 0 ? f.sigma_h_m : 5.0, cfg_.min_fix_sigma_m);
-    initialize(f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, sigma, f.has_velocity ? f.v_ned_mps : std::array<double, 3>{},
-               "autopilot GPS_RAW_INT");
+    start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, sigma, f.v_ned_mps, "autopilot GPS_RAW_INT", f.has_velocity});
     return;
   }
   // GLOBAL_POSITION_INT: only once the autopilot's EKF says its horizontal position is absolute
   // (before it has an origin it reports 0, 0 or a constant-position placeholder).
   if (!ekf_status_ || f.t_s - ekf_status_->t_s > kEkfStatusFreshS || !ekf_status_->horiz_abs()) return;
-  initialize(f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, std::max(cfg_.init_sigma_m, cfg_.min_fix_sigma_m),
-             f.has_velocity ? f.v_ned_mps : std::array<double, 3>{}, "autopilot GLOBAL_POSITION_INT");
+  start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, std::max(cfg_.init_sigma_m, cfg_.min_fix_sigma_m), f.v_ned_mps,
+              "autopilot GLOBAL_POSITION_INT", f.has_velocity});
 }
 
 void Service::on_hint(const fc::ReLocalizationHint& h) {
@@ -315,10 +339,14 @@ void Service::on_hint(const fc::ReLocalizationHint& h) {
       pending_hint_ = h;
       return;
     }
-    initialize(h.t_s, {h.lat_deg, h.lon_deg, *alt}, 200.0, {0, 0, 0}, "operator hint");
+    start_from({h.t_s, {h.lat_deg, h.lon_deg, *alt}, 200.0, {0, 0, 0}, "operator hint"});
+    if (!initialized_) {
+      pending_hint_ = h;  // searched around once the filter starts
+      return;
+    }
   }
-  pipeline_->on_hint(std::max(h.t_s, last_imu_t_s_), {h.lat_deg, h.lon_deg});
-  spdlog::info("service: operator hint {:.6f}, {:.6f}: searching around it", h.lat_deg, h.lon_deg);
+  if (pipeline_->on_hint(std::max(h.t_s, last_imu_t_s_), {h.lat_deg, h.lon_deg}))
+    spdlog::info("service: operator hint {:.6f}, {:.6f}: searching around it", h.lat_deg, h.lon_deg);
 }
 
 void Service::try_frame(double now) {

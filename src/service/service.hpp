@@ -72,8 +72,18 @@ class Service {
   void on_hint(const fc::ReLocalizationHint& h);
   void try_frame(double now);
   void after_step(double now);
-  void initialize(double t_s, const InitPosition& p, double sigma_m, const std::array<double, 3>& v_ned,
-                  const std::string& what);
+  // A start position waits for the IMU: a filter started before its first sample would publish an
+  // estimate that goes stale (and GPS_INPUT that stops) before the IMU stream is up.
+  struct StartPosition {
+    double t_s = 0.0;
+    InitPosition p;
+    double sigma_m = 0.0;
+    std::array<double, 3> v_ned{};
+    std::string what;
+    bool v_known = false;  // false: a fixed wing flying at an unknown velocity
+  };
+  void start_from(const StartPosition& s);
+  void initialize(const StartPosition& s);
   std::optional<double> altitude_msl(double t_s) const;
   void alert(uint8_t severity, const std::string& cause, const std::string& text, double now, double every_s = 10.0);
   double now_s() const;
@@ -108,7 +118,7 @@ class Service {
   std::optional<fc::AltitudeSample> last_vfr_alt_, last_gpi_alt_;
   std::optional<double> baro_offset_m_;  // MSL altitude = pressure altitude + this
   std::optional<fc::EkfStatusSample> ekf_status_;
-  std::optional<fc::AutopilotFix> pending_hint_init_;
+  std::optional<StartPosition> pending_start_;
   std::optional<fc::ReLocalizationHint> pending_hint_;
   std::optional<camera::CapturedFrame> pending_frame_;
   double waiting_said_t_s_ = -1e300;
