@@ -17,14 +17,25 @@ std::string TcpTransport::describe() const {
   return (cfg_.listen ? "tcp server " : "tcp ") + cfg_.host + ":" + std::to_string(cfg_.port);
 }
 
+namespace {
+
+// A non-blocking TCP socket for host:port (resolved into addr/len); "" or why not.
+std::string stream_socket(const TcpConfig& cfg, detail::UniqueFd& fd, sockaddr_storage& addr, socklen_t& len) {
+  if (auto err = resolve(cfg.host, cfg.port, SOCK_STREAM, addr, len); !err.empty()) return err;
+  fd = detail::UniqueFd(::socket(addr.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0));
+  if (!fd.valid()) return "socket: " + detail::errno_text(errno);
+  return {};
+}
+
+}  // namespace
+
 std::string TcpTransport::accept_client() {
   const std::string where = cfg_.host + ":" + std::to_string(cfg_.port);
   if (!listen_fd_.valid()) {
     sockaddr_storage addr{};
     socklen_t len = 0;
-    if (auto err = resolve(cfg_.host, cfg_.port, SOCK_STREAM, addr, len); !err.empty()) return err;
-    detail::UniqueFd fd(::socket(addr.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0));
-    if (!fd.valid()) return "socket: " + detail::errno_text(errno);
+    detail::UniqueFd fd;
+    if (auto err = stream_socket(cfg_, fd, addr, len); !err.empty()) return err;
     const int one = 1;
     ::setsockopt(fd.get(), SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
     if (::bind(fd.get(), reinterpret_cast<sockaddr*>(&addr), len) != 0)
@@ -48,9 +59,8 @@ std::string TcpTransport::open() {
   if (cfg_.listen) return accept_client();
   sockaddr_storage addr{};
   socklen_t len = 0;
-  if (auto err = resolve(cfg_.host, cfg_.port, SOCK_STREAM, addr, len); !err.empty()) return err;
-  detail::UniqueFd fd(::socket(addr.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0));
-  if (!fd.valid()) return "socket: " + detail::errno_text(errno);
+  detail::UniqueFd fd;
+  if (auto err = stream_socket(cfg_, fd, addr, len); !err.empty()) return err;
   const int one = 1;
   ::setsockopt(fd.get(), IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
   ::setsockopt(fd.get(), SOL_SOCKET, SO_KEEPALIVE, &one, sizeof one);
