@@ -123,7 +123,6 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
       const double alt_m = m.alt * 1e-3;
       if (alt_m >= -1000.0 && alt_m <= 30000.0) {
         alt_.inc();
-        last_gpi_alt_t_s_ = at;
         if (cb_.on_altitude) cb_.on_altitude({t, alt_m, GlobalPositionInt::kId});
       } else {
         alt_dropped_.inc();

@@ -1,6 +1,7 @@
 // Turns the autopilot's sensor messages into samples on our clock and in SI units: IMU
 // (HIGHRES_IMU preferred, else SCALED_IMU, else RAW_IMU in ArduPilot's mG / mrad/s), ATTITUDE,
-// altitude above mean sea level (GLOBAL_POSITION_INT, VFR_HUD as fallback), barometric pressure
+// altitudes above mean sea level (GLOBAL_POSITION_INT and VFR_HUD, each tagged with its message id: the
+// service chooses), barometric pressure
 // altitude (SCALED_PRESSURE), the start-up fix (GLOBAL_POSITION_INT / GPS_RAW_INT), the autopilot
 // EKF's status and, from a simulator, the true pose (SIM_STATE / SIMSTATE). Non-finite or
 // out-of-range samples are dropped and counted.
@@ -117,7 +118,6 @@ class SensorIngest {
   double last_sim_state_t_s_ = -1e300;
   int imu_rank_ = 99;
   double imu_rank_seen_t_s_ = -1e300;
-  double last_gpi_alt_t_s_ = -1e300;
   Counter imu_, imu_dropped_, imu_redundant_, att_, att_dropped_, alt_, alt_dropped_, fixes_, fixes_rejected_,
       clamped_, resets_, imu_msgid_, baro_, baro_dropped_, sim_pose_, sim_pose_dropped_;
   std::atomic<double> boot_offset_s_{0.0};
