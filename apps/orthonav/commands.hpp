@@ -21,6 +21,7 @@ void add_run(CLI::App& app, Action& action);      // cmd_link.cpp
 void add_mavlink(CLI::App& app, Action& action);  // cmd_link.cpp
 void add_autopilot_sim(CLI::App& app, Action& action);  // cmd_autopilot_sim.cpp
 void add_camera(CLI::App& app, Action& action);         // cmd_autopilot_sim.cpp
+void add_maps(CLI::App& app, Action& action);           // cmd_maps.cpp
 
 // "60:75" -> {60, 75}; throws CLI::ValidationError naming `option` and the offending text.
 std::pair<double, double> parse_span(const std::string& text, const std::string& option = "--blank");

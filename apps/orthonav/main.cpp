@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   orthonav::app::add_mavlink(app, action);
   orthonav::app::add_autopilot_sim(app, action);
   orthonav::app::add_camera(app, action);
+  orthonav::app::add_maps(app, action);
 
   try {
     app.parse(argc, argv);
