@@ -480,3 +480,26 @@ TEST(TileFetchCli, PlanPrintsTheCorridor) {
   EXPECT_NE(out.find("meets M2"), std::string::npos) << out;
   EXPECT_NE(run_cli({"maps", "plan", "--plan", (d / "missing.csv").string()}, &out), 0);
 }
+
+TEST(TileFetchCli, RunPreloadsTheStoresCorridorAndReportsTheMap) {
+  // A store with a corridor, as `maps fetch` leaves it: the live service preloads it before flying.
+  const fs::path d = temp_dir("run");
+  const std::string store = (d / "mission.mbtiles").string();
+  fs::copy_file(origin_store(), store);
+  const auto line = route();
+  {
+    maps::MbtilesStore s(store, maps::MbtilesStore::Mode::kReadWrite);
+    s.set_corridor({line, 300.0, {18, 17}});
+  }
+  std::string out;
+  const int port = 15000 + ::getpid() % 1000;
+  ASSERT_EQ(run_cli({"run", "--fc", "udp://127.0.0.1:" + std::to_string(port), "--map", store, "--preload-min-gsd-m", "0.3",
+                     "--duration-s", "1.5", "--status-every-s", "1"},
+                    &out),
+            0)
+      << out;
+  const size_t expected = maps::corridor_tiles(line, 300.0, 18).size() + maps::corridor_tiles(line, 300.0, 17).size();
+  EXPECT_NE(out.find("corridor +/- 300 m preloaded, " + std::to_string(expected) + " tiles"), std::string::npos) << out;
+  EXPECT_NE(out.find("\"preloaded_tiles\":" + std::to_string(expected)), std::string::npos) << out;
+  EXPECT_NE(out.find("\"disk_reads_after_preload\":0"), std::string::npos) << out;
+}

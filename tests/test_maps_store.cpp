@@ -377,8 +377,8 @@ TEST(TiledMap, MemoryStaysWithinItsBudgetAndThePreloadedCorridorNeedsNoDisk) {
   // Leaving the corridor degrades to lazy loads, counted.
   map->window({geo::destination(c, 0, 1250), 1.0, 0.0, 200, 200});
   s = map->stats();
-  EXPECT_GT(s.disk_reads_outside_corridor, 0u);
-  EXPECT_EQ(s.disk_reads, before.disk_reads + s.disk_reads_outside_corridor);
+  EXPECT_GT(s.disk_reads_after_preload, 0u);
+  EXPECT_EQ(s.disk_reads, before.disk_reads + s.disk_reads_after_preload);
 }
 
 TEST(TiledMap, CoarserZoomStandsInWhereTheFinestHasNoImagery) {

@@ -225,7 +225,14 @@ void add_run(CLI::App& app, Action& action) {
   cmd->add_option("--camera-config", cfg->camera_config,
                   "camera YAML (OpenCV calibration keys, camera_to_body_rpy_deg, latency_s, time_offset_s, rate_hz); "
                   "default: the simulator's 960x720 60 deg camera");
-  cmd->add_option("--map", cfg->map, "imagery to match against (GeoTIFF/VRT, any GDAL raster)");
+  cmd->add_option("--map", cfg->map, "imagery to match against: an .mbtiles store (orthonav maps fetch/import) or any GDAL raster");
+  cmd->add_option("--plan", cfg->plan, "flight plan whose corridor is preloaded into RAM (default: the store's own corridor)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--preload-buffer-m", cfg->preload_buffer_m, "corridor half-width preloaded")->default_val(2000.0);
+  cmd->add_option("--preload-min-gsd-m", cfg->preload_min_gsd_m,
+                  "finest map resolution preloaded (the matcher's fine window is ~ frame footprint / 400; lower for low flights)")
+      ->default_val(1.0);
+  cmd->add_option("--map-cache-mb", cfg->map_cache_mb, "decoded map tiles kept beyond the corridor")->default_val(256);
   cmd->add_option("--dem", cfg->dem, "terrain heights (GDAL raster); default flat --ground-elevation-m");
   cmd->add_option("--ground-elevation-m", cfg->ground_elevation_m, "flat ground height (MSL) when there is no DEM")
       ->default_val(0.0)->check(CLI::Range(-500.0, 9000.0));

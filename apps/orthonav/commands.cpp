@@ -112,8 +112,11 @@ void add_demo(CLI::App& app, Action& action) {
   cmd->add_option("--out", *out, "output folder (dataset/ and report/ inside)");
   cmd->add_option("--seed", cfg->seed, "random seed")->default_val(7);
   cmd->add_option("--duration-s", cfg->duration_s, "flight duration")->default_val(180.0)->check(CLI::Range(5.0, 3600.0));
-  cmd->callback([&action, out, cfg] {
-    action = [out, cfg] {
+  auto map = std::make_shared<std::string>();
+  cmd->add_option("--map", *map, "match against this map (e.g. an .mbtiles store imported from the bundled orthophoto) "
+                                 "instead of the orthophoto the camera is rendered from")->check(CLI::ExistingFile);
+  cmd->callback([&action, out, cfg, map] {
+    action = [out, cfg, map] {
       sim::SimConfig c = demo_sim_config(*out);
       c.seed = cfg->seed;
       c.duration_s = cfg->duration_s;
@@ -123,6 +126,7 @@ void add_demo(CLI::App& app, Action& action) {
                 << " km -> " << fs::absolute(s.out_dir).string() << "\n";
       replay::ReplayOptions opts;
       opts.title = c.name + "\n" + kDemoAttribution;
+      opts.map_override = *map;
       const auto report = replay::replay_dataset(s.out_dir, fs::path(*out) / "report", opts);
       print_report(report);
       std::cout << kDemoAttribution << "\n";

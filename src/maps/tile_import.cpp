@@ -90,10 +90,14 @@ size_t build_overviews(MbtilesStore& store, int from_zoom, int min_zoom, const s
                                                             prov->validation.rfind("ok: overview", 0) != 0)
         continue;
       cv::Mat bgr = cv::Mat::zeros(2 * n, 2 * n, CV_8UC3), valid = cv::Mat::zeros(2 * n, 2 * n, CV_8UC1);
+      std::set<std::string> dates;  // an overview keeps its sources' capture date when they agree
       for (int dy = 0; dy < 2; ++dy)
         for (int dx = 0; dx < 2; ++dx) {
-          const auto bytes = store.tile({2 * px + dx, 2 * py + dy, z + 1});
+          const geo::TileXY child{2 * px + dx, 2 * py + dy, z + 1};
+          const auto bytes = store.tile(child);
           if (!bytes) continue;
+          const auto prov = store.provenance(child);
+          dates.insert(prov ? prov->capture_date : "unknown");
           const cv::Mat img = cv::imdecode(cv::Mat(1, static_cast<int>(bytes->size()), CV_8UC1, const_cast<uint8_t*>(bytes->data())),
                                            cv::IMREAD_UNCHANGED);
           if (img.empty() || img.cols != n || img.rows != n) continue;
@@ -117,7 +121,8 @@ size_t build_overviews(MbtilesStore& store, int from_zoom, int min_zoom, const s
       cv::resize(valid, vf, cv::Size(n, n), 0, 0, cv::INTER_AREA);
       small_valid = vf >= 255;
       if (cv::countNonZero(small_valid) == 0) continue;
-      store.put_tile({px, py, z}, encode_tile(small, small_valid), {source, now, "unknown", "ok: overview", ""});
+      store.put_tile({px, py, z}, encode_tile(small, small_valid),
+                     {source, now, dates.size() == 1 ? *dates.begin() : "unknown", "ok: overview", ""});
       if (++made % 256 == 0) batch.commit();
     }
   }

@@ -98,9 +98,11 @@ TiledMap::DecodedPtr TiledMap::tile(const TileKey& key) const {
     std::lock_guard lock(mutex_);
     ++counters_.disk_reads;
     if (corridor_set_ && !in_corridor) {
-      if (counters_.disk_reads_outside_corridor++ % 100 == 0)
-        spdlog::info("map: tile {}/{}/{} read from disk outside the preloaded corridor ({} so far)", key.level, key.x, key.y,
-                     counters_.disk_reads_outside_corridor);
+      if (counters_.disk_reads_after_preload++ % 100 == 0)
+        spdlog::info("map: tile {}/{}/{} read from disk in flight: outside the preloaded corridor or finer than its finest "
+                     "preloaded level ({} so far)",
+                     key.level, key.x, key.y,
+                     counters_.disk_reads_after_preload);
     }
   }
   DecodedPtr d;
@@ -234,9 +236,9 @@ std::vector<TileKey> tiles_near_polyline(const TileProvider& provider, int level
   return out;
 }
 
-size_t TiledMap::preload_corridor(const std::vector<geo::LatLon>& polyline, double buffer_m) {
+size_t TiledMap::preload_corridor(const std::vector<geo::LatLon>& polyline, double buffer_m, double finest_gsd_m) {
   size_t count = 0;
-  for (int level = 0; level < provider_->level_count(); ++level) {
+  for (int level = finest_gsd_m > 0 ? level_for(finest_gsd_m) : 0; level < provider_->level_count(); ++level) {
     for (const TileKey& key : tiles_near_polyline(*provider_, level, polyline, buffer_m)) {
       {
         std::lock_guard lock(mutex_);

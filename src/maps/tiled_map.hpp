@@ -60,6 +60,10 @@ class TileProvider {
   virtual std::optional<RawTile> read(const TileKey& key) const = 0;
 };
 
+// The matcher's fine window is about the frame footprint / 400 (cpu_matcher): 1 m/px covers
+// flights from ~350 m above ground with the 960 px, 60 deg camera. Lower it for lower flights.
+inline constexpr double kDefaultPreloadFinestGsdM = 1.0;
+
 struct TiledMapOptions {
   // Bytes of decoded tiles kept beyond the preloaded corridor.
   size_t cache_budget_bytes = size_t{256} << 20;
@@ -67,7 +71,7 @@ struct TiledMapOptions {
 
 struct TiledMapStats {
   uint64_t disk_reads = 0;      // provider reads (cache misses that went to storage)
-  uint64_t disk_reads_outside_corridor = 0;
+  uint64_t disk_reads_after_preload = 0;  // once a corridor is preloaded: reads it did not cover
   uint64_t decodes = 0;         // encoded tiles decoded
   uint64_t hits = 0;            // decoded tiles served from the LRU
   uint64_t evictions = 0;
@@ -80,9 +84,12 @@ class TiledMap final : public MapSource {
  public:
   TiledMap(std::shared_ptr<const TileProvider> provider, TiledMapOptions options = {});
 
-  // Reads every tile of every level within `buffer_m` of the polyline into RAM (kept, never
-  // evicted); returns the number of tiles read. A map that does not reach the corridor is fine.
-  size_t preload_corridor(const std::vector<geo::LatLon>& polyline, double buffer_m);
+  // Reads every tile within `buffer_m` of the polyline into RAM (kept, never evicted) at every
+  // level a window of finest_gsd_m or coarser is cut from; returns the number of tiles read. The
+  // originals finer than that stay on disk (read lazily, counted): at z18 a 50 km corridor is
+  // ~0.5 GB even as JPEG. A map that does not reach the corridor is fine.
+  size_t preload_corridor(const std::vector<geo::LatLon>& polyline, double buffer_m,
+                          double finest_gsd_m = kDefaultPreloadFinestGsdM);
   TiledMapStats stats() const;
   const TileProvider& provider() const { return *provider_; }
 

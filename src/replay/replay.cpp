@@ -12,6 +12,8 @@
 #include "estimation/dead_reckoning.hpp"
 #include "geo/attitude.hpp"
 #include "maps/geo_raster.hpp"
+#include "maps/mbtiles.hpp"
+#include "maps/tiled_map.hpp"
 #include "pipeline/nav_pipeline.hpp"
 
 namespace orthonav::replay {
@@ -236,6 +238,22 @@ RunResult run(const dataset::Dataset& ds, estimation::Estimator& estimator) {
   return result;
 }
 
+namespace {
+
+// The matcher reads the map tile by tile with bounded memory (M4), from a store or a raster alike;
+// a store's own corridor is preloaded as in flight.
+std::shared_ptr<const maps::MapSource> open_replay_map(const std::string& path) {
+  auto map = maps::open_tiled_map(path);
+  if (path.ends_with(".mbtiles")) {
+    if (const auto c = maps::MbtilesStore(path, maps::MbtilesStore::Mode::kReadOnly).corridor())
+      map->preload_corridor(c->polyline, std::min(2000.0, c->buffer_m));
+  }
+  spdlog::info("map: {}", map->description());
+  return map;
+}
+
+}  // namespace
+
 ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std::filesystem::path& out_dir,
                             const ReplayOptions& options) {
   dataset::Dataset ds = dataset::load_dataset(dataset_dir);
@@ -243,7 +261,7 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
 
   std::shared_ptr<const maps::MapSource> map;
   if (!ds.flight.map.empty() && options.estimator == EstimatorKind::kFull) {
-    map = std::make_shared<maps::GeoRaster>(maps::GeoRaster::open(ds.map_path().string()));
+    map = open_replay_map(ds.map_path().string());
   } else if (options.estimator == EstimatorKind::kFull) {
     spdlog::warn("no map for this dataset (give --map): running IMU + visual odometry only");
   }
@@ -256,6 +274,11 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   auto estimator = make_estimator(options.estimator, ds, map, options.compare_naive, dem);
   spdlog::info("replay: {} frames, {} IMU samples, estimator: {}", ds.frames.size(), ds.imu.size(), estimator->name());
   RunResult run_result = run(ds, *estimator);
+  if (const auto* tiled = dynamic_cast<const maps::TiledMap*>(map.get())) {
+    const auto m = tiled->stats();
+    spdlog::info("map: {} tile reads, {} decoded, {} decode errors, {:.0f} MB decoded in cache ({} evictions)", m.disk_reads,
+                 m.decodes, m.decode_errors, static_cast<double>(m.cached_bytes) / 1e6, m.evictions);
+  }
   auto* nav = dynamic_cast<pipeline::NavPipeline*>(estimator.get());
   if (nav) {
     const auto& st = nav->stats();
@@ -285,10 +308,10 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
     report.fixes = summarize_fixes(*nav, truth, out_dir / "fixes.csv");
     write_match_attempts(*nav, truth, out_dir / "matches.csv");
   }
-  // The matcher's map doubles as the report background; only the baseline run opens it here.
-  const maps::GeoRaster* background = dynamic_cast<const maps::GeoRaster*>(map.get());
+  // The report background: the map read at 2 m (GDAL reads MBTiles stores too).
+  const maps::GeoRaster* background = nullptr;
   std::unique_ptr<maps::GeoRaster> opened;
-  if (!background && !ds.flight.map.empty()) {
+  if (!ds.flight.map.empty()) {
     try {
       opened = std::make_unique<maps::GeoRaster>(maps::GeoRaster::open(ds.map_path().string(), maps::RasterOpenOptions{2.0, ""}));
       background = opened.get();

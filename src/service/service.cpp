@@ -10,7 +10,9 @@
 #include "geo/attitude.hpp"
 #include "link/connection.hpp"
 #include "maps/dem.hpp"
-#include "maps/geo_raster.hpp"
+#include "maps/flight_plan.hpp"
+#include "maps/mbtiles.hpp"
+#include "maps/tiled_map.hpp"
 #include "mavlink/messages.hpp"
 #include "service/gps_mapping.hpp"
 #include "service/recorder.hpp"
@@ -40,6 +42,40 @@ nlohmann::json Service::Latency::summary() const {
 
 double Service::now_s() const { return fc::to_t_s(std::chrono::steady_clock::now()); }
 
+namespace {
+
+// M4: the map is tiled with bounded memory; the flight's corridor is read into RAM before the
+// flight, so matching does no disk I/O while flying it.
+std::shared_ptr<const maps::TiledMap> open_mission_map(const ServiceConfig& cfg) {
+  maps::TiledMapOptions o;
+  o.cache_budget_bytes = cfg.map_cache_mb << 20;
+  auto map = maps::open_tiled_map(cfg.map, o);
+  std::vector<geo::LatLon> corridor;
+  double buffer = cfg.preload_buffer_m;
+  if (!cfg.plan.empty()) {
+    corridor = maps::read_flight_plan(cfg.plan).waypoints;
+  } else if (cfg.map.ends_with(".mbtiles")) {
+    if (const auto c = maps::MbtilesStore(cfg.map, maps::MbtilesStore::Mode::kReadOnly).corridor()) {
+      corridor = c->polyline;
+      buffer = std::min(buffer, c->buffer_m);
+    }
+  }
+  if (corridor.empty()) {
+    spdlog::warn("service: map {}: no flight plan (--plan) and no corridor in the store: tiles load from disk in flight",
+                 map->description());
+    return map;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const size_t n = map->preload_corridor(corridor, buffer, cfg.preload_min_gsd_m);
+  const auto st = map->stats();
+  spdlog::info("service: map {}: corridor +/- {:.0f} m preloaded, {} tiles, {:.1f} MB in {:.1f} s", map->description(), buffer, n,
+               static_cast<double>(st.preloaded_bytes) / 1e6,
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return map;
+}
+
+}  // namespace
+
 Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   auto transport = link::make_transport(link::parse_connection(cfg_.fc_connection));
   camera_cfg_ = cfg_.camera_config.empty() ? camera::default_camera_config() : camera::load_camera_config(cfg_.camera_config);
@@ -55,8 +91,7 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
     spdlog::info("service: terrain {}", pc.dem->description());
   }
   if (!cfg_.imu_only && !cfg_.map.empty()) {
-    map_ = std::make_shared<maps::GeoRaster>(maps::GeoRaster::open(cfg_.map));
-    spdlog::info("service: map {}", cfg_.map);
+    map_ = open_mission_map(cfg_);
   }
   pipeline_ = std::make_unique<pipeline::NavPipeline>(pc, map_);
   if (!cfg_.record_dir.empty())
@@ -481,6 +516,13 @@ nlohmann::json Service::status() const {
   j["estimator"]["frames_superseded"] = frames_superseded_.load();
   j["estimator"]["inbox_dropped"] = inbox_dropped_.load();
   if (capture_) j["camera"] = camera::to_json(capture_->stats());
+  if (map_) {
+    const auto m = map_->stats();
+    j["map"] = {{"preloaded_tiles", m.preloaded_tiles},     {"preloaded_mb", static_cast<double>(m.preloaded_bytes) / 1e6},
+                {"cached_tiles", m.cached_tiles},           {"cached_mb", static_cast<double>(m.cached_bytes) / 1e6},
+                {"disk_reads", m.disk_reads},               {"disk_reads_after_preload", m.disk_reads_after_preload},
+                {"decode_errors", m.decode_errors}};
+  }
   j["fc"] = fc_->status();
   return j;
 }

@@ -22,6 +22,10 @@
 #include "fc/fc_link.hpp"
 #include "pipeline/nav_pipeline.hpp"
 
+namespace orthonav::maps {
+class TiledMap;
+}
+
 namespace orthonav::service {
 
 struct InitPosition {
@@ -39,7 +43,11 @@ struct ServiceConfig {
   bool imu_only = false;               // --estimator dr: the same filter on IMU, attitude and baro only
   std::string camera;                  // --camera SRC (camera/frame_source.hpp); "" none
   std::string camera_config;           // --camera-config FILE; "" = the simulator's camera
-  std::string map;                     // --map: imagery to match against; "" none
+  std::string map;                     // --map: imagery to match against (.mbtiles store or GDAL raster); "" none
+  std::string plan;                    // --plan: flight plan whose corridor is preloaded; "" = the store's own
+  double preload_buffer_m = 2000.0;    // M4: corridor half-width kept in RAM
+  double preload_min_gsd_m = 1.0;      // finest window resolution served from RAM (maps::kDefaultPreloadFinestGsdM)
+  size_t map_cache_mb = 256;           // decoded tiles beyond the preloaded corridor
   std::string dem;                     // --dem: terrain heights; "" flat ground_elevation_m
   double ground_elevation_m = 0.0;
   double max_input_age_s = 0.5;        // no IMU or measurement for this long: GPS_INPUT stops
@@ -89,7 +97,7 @@ class Service {
   double now_s() const;
 
   ServiceConfig cfg_;
-  std::shared_ptr<const maps::MapSource> map_;
+  std::shared_ptr<const maps::TiledMap> map_;
   camera::CameraConfig camera_cfg_;
   std::unique_ptr<pipeline::NavPipeline> pipeline_;
   std::unique_ptr<fc::FcLink> fc_;
