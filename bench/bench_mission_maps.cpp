@@ -2,6 +2,7 @@
 // preload time and RSS of a synthetic 50 km x 4 km corridor at z18; window-cut p50/p99 from the
 // cache along the route; RSS over a long replay on a store.
 // Run on demand: build/bin/bench_mission_maps [--replay-seconds S] [--skip-replay] [--tmp DIR]
+#include <malloc.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
@@ -130,6 +131,7 @@ void bench_corridor(const fs::path& tmp) {
     for (int z : s.zooms())
       std::printf("  zoom %d: %zu tiles, %.0f MB\n", z, s.tile_count(z), static_cast<double>(s.tile_bytes(z)) / 1e6);
   }
+  malloc_trim(0);  // what earlier stages freed goes back to the OS, so the RSS step is the preload's
   const double rss0 = rss_mib();
   maps::TiledMapOptions o;
   o.cache_budget_bytes = size_t{128} << 20;
@@ -210,8 +212,8 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--tmp") && i + 1 < argc) tmp = argv[++i];
   }
   fs::create_directories(tmp);
-  bench_fetch(tmp);
   bench_corridor(tmp);
+  bench_fetch(tmp);
   if (!skip_replay) bench_replay(tmp, replay_s);
   return 0;
 }

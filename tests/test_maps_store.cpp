@@ -68,6 +68,16 @@ cv::Mat noise_tile(int seed) {
   return m;
 }
 
+// Mean absolute grey difference and the phase-correlation shift (px) between two windows.
+std::pair<double, double> grey_diff_and_shift(const maps::MapWindow& a, const maps::MapWindow& b) {
+  cv::Mat ga, gb, diff;
+  cv::cvtColor(a.image, ga, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(b.image, gb, cv::COLOR_BGR2GRAY);
+  cv::absdiff(ga, gb, diff);
+  const cv::Point2d shift = cv::phaseCorrelate(cv::Mat_<float>(ga), cv::Mat_<float>(gb));
+  return {cv::mean(diff)[0], std::hypot(shift.x, shift.y)};
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -291,14 +301,9 @@ TEST(TiledMap, GeoTiffWindowsAreIdenticalToTheInRamReader) {
   // Coarser windows come from a coarser level: not bit-identical, but the same picture.
   for (double gsd : {4.0 * native, 9.0 * native}) {
     const maps::WindowRequest r{c, gsd, 0.2, 400, 400};
-    const maps::MapWindow a = ram.window(r), b = tiled->window(r);
-    cv::Mat ga, gb, diff;
-    cv::cvtColor(a.image, ga, cv::COLOR_BGR2GRAY);
-    cv::cvtColor(b.image, gb, cv::COLOR_BGR2GRAY);
-    cv::absdiff(ga, gb, diff);
-    EXPECT_LT(cv::mean(diff)[0], 4.0) << "gsd " << gsd;
-    const cv::Point2d shift = cv::phaseCorrelate(cv::Mat_<float>(ga), cv::Mat_<float>(gb));
-    EXPECT_LT(std::hypot(shift.x, shift.y), 0.2) << "gsd " << gsd;
+    const auto [diff, shift_px] = grey_diff_and_shift(ram.window(r), tiled->window(r));
+    EXPECT_LT(diff, 4.0) << "gsd " << gsd;
+    EXPECT_LT(shift_px, 0.2) << "gsd " << gsd;
   }
   // Outside the map: an empty window, as from the RAM reader.
   const maps::MapWindow far = tiled->window({{47.5, 11.0}, 1.0, 0, 64, 64});
@@ -323,13 +328,9 @@ TEST(TiledMap, StoreImportedFromTheGeoTiffGivesTheSameWindowsAndTheSameFix) {
   for (double gsd : {ram.native_gsd_m(), 1.0, 2.5, 6.0}) {
     const maps::WindowRequest r{geo::destination(c, 45, 500), gsd, 0.4, 384, 384};
     const maps::MapWindow a = ram.window(r), b = store->window(r);
-    cv::Mat ga, gb, diff;
-    cv::cvtColor(a.image, ga, cv::COLOR_BGR2GRAY);
-    cv::cvtColor(b.image, gb, cv::COLOR_BGR2GRAY);
-    cv::absdiff(ga, gb, diff);
-    EXPECT_LT(cv::mean(diff)[0], 5.0) << "gsd " << gsd;
-    const cv::Point2d shift = cv::phaseCorrelate(cv::Mat_<float>(ga), cv::Mat_<float>(gb));
-    EXPECT_LT(std::hypot(shift.x, shift.y) * gsd, 0.1) << "gsd " << gsd << " shift (m)";
+    const auto [diff, shift_px] = grey_diff_and_shift(a, b);
+    EXPECT_LT(diff, 5.0) << "gsd " << gsd;
+    EXPECT_LT(shift_px * gsd, 0.1) << "gsd " << gsd << " shift (m)";
     EXPECT_NEAR(b.valid_fraction, a.valid_fraction, 0.03) << "gsd " << gsd;
   }
   // The matcher's fix from the store equals its fix from the GeoTIFF.
@@ -403,12 +404,10 @@ TEST(TiledMap, CoarserZoomStandsInWhereTheFinestHasNoImagery) {
   const maps::WindowRequest r{mid, holed->native_gsd_m(), 0.0, 100, 100};
   const auto a = full->window(r), b = holed->window(r);
   EXPECT_GT(b.valid_fraction, 0.99) << "the z17 parent fills the z18 hole";
-  cv::Mat ga, gb, diff;
-  cv::cvtColor(a.image, ga, cv::COLOR_BGR2GRAY);
-  cv::cvtColor(b.image, gb, cv::COLOR_BGR2GRAY);
-  cv::absdiff(ga, gb, diff);
-  EXPECT_LT(cv::mean(diff)[0], 12.0) << "at half the resolution, but the same ground";
-  EXPECT_GT(cv::mean(diff)[0], 0.5) << "it is the coarser tile, not the original";
+  const auto [diff, shift_px] = grey_diff_and_shift(a, b);
+  EXPECT_LT(diff, 12.0) << "at half the resolution, but the same ground";
+  EXPECT_GT(diff, 0.5) << "it is the coarser tile, not the original";
+  EXPECT_LT(shift_px, 0.5);
 }
 
 TEST(TiledMap, CorruptTilesAreServedAsNoImageryAndCounted) {

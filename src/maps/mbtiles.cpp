@@ -147,14 +147,9 @@ void MbtilesStore::put_tile(const geo::TileXY& t, const std::vector<uint8_t>& by
     Stmt s(db_, "INSERT OR REPLACE INTO tiles (zoom_level, tile_column, tile_row, tile_data) VALUES (?, ?, ?, ?)", path_);
     s.bind(1, t.zoom).bind(2, t.x).bind(3, tms_row(t)).bind_blob(4, bytes);
     if (s.step_done() != SQLITE_DONE) throw MapError("tile store '" + path_ + "': " + sqlite3_errmsg(db_) + " (disk full?)");
-    Stmt p(db_,
-           "INSERT OR REPLACE INTO tile_info (zoom_level, tile_column, tile_row, source, downloaded_utc, capture_date, "
-           "validation, content_hash) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-           path_);
-    p.bind(1, t.zoom).bind(2, t.x).bind(3, tms_row(t)).bind(4, info.source).bind(5, info.downloaded_utc);
-    p.bind(6, info.capture_date.empty() ? std::string("unknown") : info.capture_date).bind(7, info.validation);
-    p.bind(8, info.content_hash.empty() ? hex64(fnv1a64(bytes)) : info.content_hash);
-    if (p.step_done() != SQLITE_DONE) throw MapError("tile store '" + path_ + "': " + sqlite3_errmsg(db_));
+    TileProvenance with_hash = info;
+    if (with_hash.content_hash.empty()) with_hash.content_hash = hex64(fnv1a64(bytes));
+    write_info(t, with_hash);
   } catch (...) {
     if (own) sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
     throw;
@@ -167,6 +162,10 @@ void MbtilesStore::record_miss(const geo::TileXY& t, const TileProvenance& info)
   Stmt d(db_, "DELETE FROM tiles WHERE zoom_level = ? AND tile_column = ? AND tile_row = ?", path_);
   d.bind(1, t.zoom).bind(2, t.x).bind(3, tms_row(t));
   d.step_done();
+  write_info(t, info);
+}
+
+void MbtilesStore::write_info(const geo::TileXY& t, const TileProvenance& info) {
   Stmt p(db_,
          "INSERT OR REPLACE INTO tile_info (zoom_level, tile_column, tile_row, source, downloaded_utc, capture_date, "
          "validation, content_hash) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
@@ -174,7 +173,7 @@ void MbtilesStore::record_miss(const geo::TileXY& t, const TileProvenance& info)
   p.bind(1, t.zoom).bind(2, t.x).bind(3, tms_row(t)).bind(4, info.source).bind(5, info.downloaded_utc);
   p.bind(6, info.capture_date.empty() ? std::string("unknown") : info.capture_date).bind(7, info.validation);
   p.bind(8, info.content_hash);
-  if (p.step_done() != SQLITE_DONE) throw MapError("tile store '" + path_ + "': " + sqlite3_errmsg(db_));
+  if (p.step_done() != SQLITE_DONE) throw MapError("tile store '" + path_ + "': " + sqlite3_errmsg(db_) + " (disk full?)");
 }
 
 void MbtilesStore::remove_tile(const geo::TileXY& t) {
@@ -268,12 +267,14 @@ std::vector<int> MbtilesStore::zooms() const {
   return out;
 }
 
-size_t MbtilesStore::tile_count(int zoom) const {
+size_t MbtilesStore::integer_at_zoom(const char* sql, int zoom) const {
   std::lock_guard lock(mutex_);
-  Stmt s(db_, "SELECT count(*) FROM tiles WHERE zoom_level = ?", path_);
+  Stmt s(db_, sql, path_);
   s.bind(1, zoom);
   return s.step() ? static_cast<size_t>(sqlite3_column_int64(s.s, 0)) : 0;
 }
+
+size_t MbtilesStore::tile_count(int zoom) const { return integer_at_zoom("SELECT count(*) FROM tiles WHERE zoom_level = ?", zoom); }
 
 std::optional<cv::Rect> MbtilesStore::tile_range(int zoom) const {
   std::lock_guard lock(mutex_);
@@ -302,10 +303,7 @@ std::map<std::string, size_t> MbtilesStore::count_by(const std::string& column) 
 }
 
 size_t MbtilesStore::tile_bytes(int zoom) const {
-  std::lock_guard lock(mutex_);
-  Stmt s(db_, "SELECT sum(length(tile_data)) FROM tiles WHERE zoom_level = ?", path_);
-  s.bind(1, zoom);
-  return s.step() ? static_cast<size_t>(sqlite3_column_int64(s.s, 0)) : 0;
+  return integer_at_zoom("SELECT sum(length(tile_data)) FROM tiles WHERE zoom_level = ?", zoom);
 }
 
 void MbtilesStore::set_corridor(const StoredCorridor& c) {

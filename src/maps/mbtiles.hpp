@@ -90,6 +90,8 @@ class MbtilesStore {
 
  private:
   void exec(const std::string& sql) const;
+  void write_info(const geo::TileXY& t, const TileProvenance& info);  // caller holds mutex_
+  size_t integer_at_zoom(const char* sql, int zoom) const;
   std::string path_;
   sqlite3* db_ = nullptr;
   bool batch_ = false;

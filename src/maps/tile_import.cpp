@@ -76,6 +76,10 @@ ImportReport import_raster(const std::string& raster_path, MbtilesStore& store, 
   return report;
 }
 
+// Overviews are what the aircraft holds in RAM (M4): quality 80 keeps a 50 km corridor near 200 MB
+// and leaves the gradients the matcher correlates intact (demo figures in docs/maps.md).
+constexpr int kOverviewJpegQuality = 80;
+
 size_t build_overviews(MbtilesStore& store, int from_zoom, int min_zoom, const std::string& source) {
   const int n = geo::kTileSizePx;
   size_t made = 0;
@@ -121,7 +125,7 @@ size_t build_overviews(MbtilesStore& store, int from_zoom, int min_zoom, const s
       cv::resize(valid, vf, cv::Size(n, n), 0, 0, cv::INTER_AREA);
       small_valid = vf >= 255;
       if (cv::countNonZero(small_valid) == 0) continue;
-      store.put_tile({px, py, z}, encode_tile(small, small_valid),
+      store.put_tile({px, py, z}, encode_tile(small, small_valid, kOverviewJpegQuality),
                      {source, now, dates.size() == 1 ? *dates.begin() : "unknown", "ok: overview", ""});
       if (++made % 256 == 0) batch.commit();
     }
