@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -181,4 +182,133 @@ TEST(ClosedLoop, WithoutAnyStartPositionNothingIsSentUntilAHint) {
   EXPECT_LE(first_t, 11.5);
   EXPECT_LE(worst_m, 600.0);  // a hint-level estimate, searching around the hint
   EXPECT_EQ(f.status["estimator"]["init_source"], "operator hint");
+}
+
+namespace {
+
+struct GpsRow {
+  double t_s, error_m;
+};
+std::vector<GpsRow> read_gps_input(const fs::path& csv_path) {
+  std::vector<GpsRow> rows;
+  std::ifstream csv(csv_path);
+  std::string line;
+  std::getline(csv, line);
+  while (std::getline(csv, line)) {
+    std::stringstream ss(line);
+    std::vector<std::string> f;
+    for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+    if (f.size() >= 8) rows.push_back({std::stod(f[0]), std::stod(f[7])});
+  }
+  return rows;
+}
+
+// The largest silence in what the autopilot received after t0: where it starts and how long it is.
+std::pair<double, double> largest_gap_after(const std::vector<GpsRow>& rows, double t0, double t1) {
+  double start = -1, gap = 0;
+  for (size_t i = 1; i < rows.size(); ++i) {
+    if (rows[i - 1].t_s < t0 || rows[i - 1].t_s > t1) continue;
+    if (rows[i].t_s - rows[i - 1].t_s > gap) gap = rows[i].t_s - rows[i - 1].t_s, start = rows[i - 1].t_s;
+  }
+  return {start, gap};
+}
+
+}  // namespace
+
+// S3: the companion computer's service is killed with SIGKILL twice in flight, its own GPS jammed
+// since 10 s. The first restart resumes from the saved state and the autopilot's dead-reckoned
+// position; before the second the state file is corrupted, so it must be refused (the service then
+// starts from the autopilot's position alone). Both times GPS_INPUT comes back within 5 s of the
+// restart and the error stays inside the drift budget.
+TEST(ClosedLoop, KilledWithSigkillTheRestartedServiceResumesWithin5s) {
+  const fs::path dir = fs::temp_directory_path() / ("orthonav_closed_loop_restart_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string d = dir.string();
+  const int port = port_for(4) + 2;
+  const std::string run = kCli + " run --fc tcp://127.0.0.1:" + std::to_string(port) + " --camera render:" + kMap +
+                          ",season=1.0,seed=5 --map " + kMap + " --ground-elevation-m 1650 --status-every-s 0 --state-file " + d +
+                          "/state.json";
+  std::ostringstream cmd;
+  cmd << "cd " << d << " && (" << kCli << " autopilot-sim --map " << kMap << " --duration-s 100 --ground-elevation-m 1650"
+      << " --route " << kDemoRoute << " --seed 9 --gps-jam-at 10 --listen tcp://127.0.0.1:" << port << " --out " << d
+      << "/sim > sim.out 2> sim.err & SIM=$!; sleep 0.3; "
+      << run << " --duration-s 120 > run1.out 2> run1.err & R=$!; sleep 40; kill -9 $R; wait $R; "
+      << run << " --duration-s 120 > run2.out 2> run2.err & R=$!; sleep 30; kill -9 $R; wait $R; "
+      << "printf '{\"state\": {\"lat_deg\": 46.8' > state.json; "  // a torn write: what a broken disk leaves
+      << run << " --duration-s 22 > run3.out 2> run3.err; wait $SIM)";
+  EXPECT_EQ(std::system(cmd.str().c_str()), 0) << "logs in " << d;
+  ASSERT_TRUE(fs::exists(dir / "sim" / "gps_input.csv")) << "logs in " << d;
+  const auto rows = read_gps_input(dir / "sim" / "gps_input.csv");
+  ASSERT_GT(rows.size(), 500u);
+  // Kill 1 at ~40 s, kill 2 at ~70 s (sim time; the sim started 0.3 s before the first run).
+  const auto [k1, gap1] = largest_gap_after(rows, 30.0, 55.0);
+  const auto [k2, gap2] = largest_gap_after(rows, 60.0, 85.0);
+  std::printf("[closed loop restart] GPS_INPUT silent %.2f s from %.1f s (kill -9, restart from the saved state) and %.2f s "
+              "from %.1f s (kill -9, corrupt state file refused)\n",
+              gap1, k1, gap2, k2);
+  EXPECT_LE(gap1, 5.0) << "resumed within 5 s of the restart (the kill and the restart are immediate)";
+  EXPECT_LE(gap2, 5.0);
+  EXPECT_GE(gap1, 0.3) << "the first kill must show";
+  double worst_after = 0, sum = 0;
+  int n = 0;
+  for (const auto& r : rows)
+    if (r.t_s > k1) worst_after = std::max(worst_after, r.error_m), sum += r.error_m, ++n;
+  std::printf("[closed loop restart] after the first restart: %d GPS_INPUT, mean error %.1f m, max %.1f m\n", n, sum / n, worst_after);
+  EXPECT_LE(worst_after, 100.0) << "inside the drift budget";
+  auto read = [&](const std::string& f) {
+    std::ifstream in(dir / f);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const std::string log2 = read("run2.err") + read("run2.out"), log3 = read("run3.err") + read("run3.out");
+  EXPECT_NE(log2.find("restart: saved state from"), std::string::npos) << log2.substr(0, 2000);
+  EXPECT_NE(log2.find("initialised from restart: saved state + autopilot GLOBAL_POSITION_INT"), std::string::npos);
+  EXPECT_NE(log3.find("state file not used: unreadable"), std::string::npos) << log3.substr(0, 2000);
+  // Without a state: the autopilot's position (still absolute 2 s after our last GPS_INPUT, as EKF3's is).
+  EXPECT_NE(log3.find("initialised from autopilot GLOBAL_POSITION_INT"), std::string::npos) << log3.substr(0, 3000);
+  // The lifecycle of the last run, as its final status tells it.
+  for (std::istringstream in(read("run3.out")); !in.eof();) {
+    std::string line;
+    std::getline(in, line);
+    if (line.find("final_status") == std::string::npos) continue;
+    const auto st = nlohmann::json::parse(line)["final_status"];
+    std::printf("[closed loop restart] run 3 transitions: %s\n", st["lifecycle"]["transitions"].dump().c_str());
+    EXPECT_TRUE(st["lifecycle"]["state"] == "RUNNING" || st["lifecycle"]["state"] == "DEGRADED") << st["lifecycle"].dump();
+    EXPECT_GT(st["state_file"]["writes"].get<int>(), 20);
+  }
+}
+
+// The companion computer comes up 15 s after the aircraft's GPS was jammed, with no saved state:
+// the autopilot dead-reckons (EKF non-absolute), and its position is the start, at the honest
+// dead-reckoning sigma, which the matcher's search then narrows.
+TEST(ClosedLoop, StartedLateAfterTheJamStartsFromTheAutopilotsDeadReckoning) {
+  const fs::path dir = fs::temp_directory_path() / ("orthonav_closed_loop_late_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string d = dir.string();
+  const int port = port_for(4) + 3;
+  std::ostringstream cmd;
+  cmd << "cd " << d << " && (" << kCli << " autopilot-sim --map " << kMap << " --duration-s 60 --ground-elevation-m 1650"
+      << " --route " << kDemoRoute << " --seed 10 --gps-jam-at 5 --listen tcp://127.0.0.1:" << port << " --out " << d
+      << "/sim > sim.out 2> sim.err & SIM=$!; sleep 0.3; "
+      // The simulated flight starts with its first client: a listener that sends nothing, for 14 s.
+      << "timeout 14 " << kCli << " mavlink dump tcp://127.0.0.1:" << port << " > /dev/null 2>&1; sleep 1; "
+      << kCli << " run --fc tcp://127.0.0.1:" << port << " --camera render:"
+      << kMap << ",season=1.0,seed=5 --map " << kMap << " --ground-elevation-m 1650 --status-every-s 0 --duration-s 40"
+      << " > run.out 2> run.err; wait $SIM)";
+  EXPECT_EQ(std::system(cmd.str().c_str()), 0) << "logs in " << d;
+  const auto rows = read_gps_input(dir / "sim" / "gps_input.csv");
+  ASSERT_GT(rows.size(), 200u) << "logs in " << d;
+  std::ifstream err(dir / "run.err");
+  const std::string log((std::istreambuf_iterator<char>(err)), {});
+  EXPECT_NE(log.find("initialised from autopilot GLOBAL_POSITION_INT (dead reckoning)"), std::string::npos) << log.substr(0, 3000);
+  double first = rows.front().t_s, worst_late = 0;
+  for (const auto& r : rows)
+    if (r.t_s > first + 20.0) worst_late = std::max(worst_late, r.error_m);
+  std::printf("[closed loop late start] first GPS_INPUT at %.1f s (run started at ~15 s), first error %.1f m, max error from "
+              "20 s later %.1f m\n",
+              first, rows.front().error_m, worst_late);
+  EXPECT_GE(first, 14.0) << "nothing was sent before the service started";
+  EXPECT_LE(first, 19.0);
+  EXPECT_LE(worst_late, 30.0) << "the matcher re-anchored within the dead-reckoning sigma";
 }

@@ -232,6 +232,13 @@ void add_run(CLI::App& app, Action& action) {
   cmd->add_option("--preload-min-gsd-m", cfg->preload_min_gsd_m,
                   "finest map resolution preloaded (the matcher's fine window is ~ frame footprint / 400; lower for low flights)")
       ->default_val(1.0);
+  cmd->add_option("--state-file", cfg->state_file,
+                  "restart recovery: the navigation state is saved here once a second and resumed from after a crash "
+                  "or reboot (e.g. /var/lib/orthonav/state.json)");
+  cmd->add_option("--state-max-age-s", cfg->state_max_age_s, "an older saved state is refused")->default_val(600.0);
+  cmd->add_option("--failsafe-after-s", cfg->failsafe_after_s,
+                  "no valid estimate this long: FAILSAFE (GPS_INPUT withheld until 3 s of valid estimate)")
+      ->default_val(10.0)->check(CLI::Range(1.0, 600.0));
   cmd->add_option("--map-cache-mb", cfg->map_cache_mb, "decoded map tiles kept beyond the corridor")->default_val(256);
   cmd->add_option("--dem", cfg->dem, "terrain heights (GDAL raster); default flat --ground-elevation-m");
   cmd->add_option("--ground-elevation-m", cfg->ground_elevation_m, "flat ground height (MSL) when there is no DEM")

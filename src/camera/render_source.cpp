@@ -3,6 +3,7 @@
 // the simulated sensor chain, stamped now. No fresh pose, no frame (the camera "stops").
 #include <atomic>
 #include <chrono>
+#include <filesystem>
 #include <ctime>
 #include <cmath>
 #include <optional>
@@ -29,28 +30,32 @@ constexpr double kMaxPoseAgeS = 0.5;
 
 class RenderSource final : public FrameSource {
  public:
-  // Loads (and seasonally changes) the imagery now, so a bad path fails at start-up and the camera
-  // is ready the moment poses arrive. Throws std::runtime_error naming the file.
+  // The imagery is loaded (and seasonally changed) by the first open(), on the capture thread:
+  // seconds for a large raster, which must not hold up the service's start (a real camera, too,
+  // comes up after the service). A missing file still fails here. Throws std::runtime_error.
   RenderSource(std::string path, double season, std::uint64_t seed, const SourceOptions& o)
       : path_(std::move(path)), season_(season), seed_(seed), o_(o) {
-    try {
-      maps::GeoRaster r = maps::GeoRaster::open(path_);
-      if (season_ > 0.0) {
-        sim::SeasonParams sp;
-        sp.strength = season_;
-        sp.seed = sim::derive_seed(seed_, "season");
-        sp.gsd_m = r.native_gsd_m();
-        r = r.with_image(sim::apply_season(r.image(), r.valid_mask(), sp));
-      }
-      raster_.emplace(std::move(r));
-    } catch (const std::exception& e) {
-      throw std::runtime_error("camera render: imagery: " + std::string(e.what()));
-    }
+    if (!std::filesystem::exists(path_)) throw std::runtime_error("camera render: imagery '" + path_ + "' does not exist");
   }
   std::string describe() const override { return "render " + path_; }
   double cpu_s() const override { return cpu_s_.load(); }
 
   std::string open() override {
+    if (!raster_) {
+      try {
+        maps::GeoRaster r = maps::GeoRaster::open(path_);
+        if (season_ > 0.0) {
+          sim::SeasonParams sp;
+          sp.strength = season_;
+          sp.seed = sim::derive_seed(seed_, "season");
+          sp.gsd_m = r.native_gsd_m();
+          r = r.with_image(sim::apply_season(r.image(), r.valid_mask(), sp));
+        }
+        raster_.emplace(std::move(r));
+      } catch (const std::exception& e) {
+        return "camera render: imagery: " + std::string(e.what());
+      }
+    }
     const auto& cam = o_.config.model;
     sensor_.emplace(sim::SensorParams{}, cv::Size(cam.width_px, cam.height_px), 6.0 * 3600.0,
                     sim::derive_seed(seed_, "sensor"));

@@ -114,6 +114,10 @@ void Eskf::initialize(const InitialFix& fix) {
   core_ = Core{};
   core_.t_s = fix.t_s;
   core_.x.v_ned_mps = fix.v_ned_mps;
+  if (fix.accel_bias_mps2 && fix.accel_bias_mps2->allFinite() && fix.accel_bias_mps2->norm() < 5.0)
+    core_.x.b_accel_mps2 = *fix.accel_bias_mps2;
+  if (fix.gyro_bias_radps && fix.gyro_bias_radps->allFinite() && fix.gyro_bias_radps->norm() < 0.5)
+    core_.x.b_gyro_radps = *fix.gyro_bias_radps;
   // sigma_h_m is read in the DRMS convention of horiz_accuracy: per axis sigma_h / sqrt(2).
   const double sh = std::isfinite(fix.sigma_h_m) && fix.sigma_h_m > 0.0 ? fix.sigma_h_m : 50.0;
   const double sv = std::isfinite(fix.sigma_v_mps) && fix.sigma_v_mps > 0.0 ? fix.sigma_v_mps : 5.0;

@@ -36,6 +36,9 @@ struct InitialFix {
   double sigma_h_m = 5.0;
   Eigen::Vector3d v_ned_mps = Eigen::Vector3d::Zero();
   double sigma_v_mps = 1.0;
+  // Restart recovery (S3): IMU biases a previous run estimated. The filter starts from them with
+  // its usual initial bias uncertainty: a saved value is a good prior, not a measurement.
+  std::optional<Eigen::Vector3d> accel_bias_mps2, gyro_bias_radps;
 };
 
 // A camera frame as it reaches the estimator (the image is not owned).

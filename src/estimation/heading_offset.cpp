@@ -36,4 +36,12 @@ bool HeadingOffsetEstimator::update(double t_s, double yaw_error_rad, double sig
   return true;
 }
 
+void HeadingOffsetEstimator::restore(double t_s, double offset_rad, double sigma_rad) {
+  if (!std::isfinite(t_s) || !std::isfinite(offset_rad) || !(sigma_rad > 0.0) || std::abs(offset_rad) > 0.5) return;
+  offset_rad_ = offset_rad;
+  var_ = sigma_rad * sigma_rad;
+  t_s_ = t_s;
+  have_time_ = true;
+}
+
 }  // namespace orthonav::estimation

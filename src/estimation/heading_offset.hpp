@@ -27,6 +27,8 @@ class HeadingOffsetEstimator {
 
   // Estimated offset (subtract from the autopilot yaw) and its 1-sigma, predicted to t_s.
   double offset_rad() const { return offset_rad_; }
+  // Restart recovery: start from an offset a previous run estimated, with its sigma then.
+  void restore(double t_s, double offset_rad, double sigma_rad);
   double sigma_rad(double t_s) const;
   int updates() const { return updates_; }
   int rejected() const { return rejected_; }

@@ -153,6 +153,10 @@ class NavPipeline final : public estimation::Estimator {
   estimation::eskf::GpsOutputSnapshot gps_output(double t_s) const { return filter_.gps_output(t_s); }
   // L5 sat_match: 0 inactive (no map), 1 matching, 2 failed (re-localization search under way).
   int sat_match_state() const;
+  // The autopilot-heading correction and its 1-sigma (rad) at t_s; restore() for restart recovery.
+  double heading_offset_rad() const { return heading_.offset_rad(); }
+  double heading_offset_sigma_rad(double t_s) const { return heading_.sigma_rad(t_s); }
+  void restore_heading_offset(double t_s, double offset_rad, double sigma_rad) { heading_.restore(t_s, offset_rad, sigma_rad); }
   const estimation::EskfEstimator& filter() const { return filter_; }
   // Matches submitted or running (async) / waiting for delivery (in line).
   std::size_t matches_in_flight() const;

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <iostream>
 
 #include "geo/attitude.hpp"
@@ -146,6 +148,7 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   };
   // The timer thread: a lock-free read of the filter's output predictor, nothing else.
   auto provider = [this](const fc::TimeSample& now) -> std::optional<fc::GpsOutput> {
+    if (!gps_allowed_.load(std::memory_order_acquire)) return std::nullopt;  // FAILSAFE or not yet RUNNING
     return to_gps_output(pipeline_->gps_output(fc::to_t_s(now.mono)), false);
   };
   auto telemetry = [this] {
@@ -156,6 +159,22 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
     return v;
   };
   fc_ = std::make_unique<fc::FcLink>(cfg_.fc, std::move(transport), std::move(cb), provider, telemetry);
+  life_ = Lifecycle(LifeConfig{cfg_.failsafe_after_s, 3.0});
+  if (!cfg_.state_file.empty()) {
+    const auto loaded = load_state(cfg_.state_file, unix_now_s(), cfg_.state_max_age_s);
+    if (const auto* saved = std::get_if<SavedState>(&loaded)) {
+      restart_ = *saved;
+      char b[160];
+      std::snprintf(b, sizeof b, "restart: saved state from %.0f s ago at %.6f, %.6f (sigma %.0f m)",
+                    unix_now_s() - saved->wall_time_unix_s, saved->position.lat_deg, saved->position.lon_deg, saved->sigma_h_m);
+      state_note_ = b;
+      spdlog::warn("service: {}", state_note_);
+    } else {
+      state_note_ = "state file not used: " + std::get<StateRefused>(loaded).reason;
+      if (std::filesystem::exists(cfg_.state_file)) spdlog::warn("service: {} ({})", state_note_, cfg_.state_file);
+      else spdlog::info("service: {}", state_note_);
+    }
+  }
 
   if (!cfg_.camera.empty() && !cfg_.imu_only) {
     camera::SourceOptions so;
@@ -179,6 +198,31 @@ void Service::start() {
   if (running_.exchange(true)) return;
   started_t_s_ = now_s();
   nav_thread_ = std::thread([this] { nav_loop(); });
+  if (!cfg_.state_file.empty()) {
+    // fsync can take tens of milliseconds on flash: never on the navigation thread.
+    state_writer_ = std::thread([this] {
+      std::unique_lock lock(state_mutex_);
+      while (running_.load()) {
+        state_cv_.wait(lock, [this] { return state_to_write_.has_value() || !running_.load(); });
+        if (!state_to_write_) continue;
+        const SavedState st = *state_to_write_;
+        state_to_write_.reset();
+        lock.unlock();
+        try {
+          save_state(cfg_.state_file, st);
+          state_writes_.fetch_add(1);
+        } catch (const std::exception& e) {
+          if (state_write_errors_.fetch_add(1) % 60 == 0) spdlog::error("service: {}", e.what());
+        }
+        lock.lock();
+      }
+    });
+  }
+  if (restart_) {
+    fc_->post_statustext(MAV_SEVERITY_WARNING, "orthonav: restarted in flight, resuming from saved state");
+  } else if (!state_note_.empty() && std::filesystem::exists(cfg_.state_file)) {
+    fc_->post_statustext(MAV_SEVERITY_WARNING, "orthonav: saved state refused, starting fresh");
+  }
   if (cfg_.init) {
     fc::AutopilotFix f;  // handled on the nav thread like any start position
     f.t_s = now_s();
@@ -198,6 +242,11 @@ void Service::stop() {
   if (fc_) fc_->stop();
   inbox_cv_.notify_all();
   if (nav_thread_.joinable()) nav_thread_.join();
+  {
+    std::lock_guard lock(state_mutex_);
+  }
+  state_cv_.notify_all();
+  if (state_writer_.joinable()) state_writer_.join();
   if (recorder_) recorder_->finish();
 }
 
@@ -317,7 +366,14 @@ void Service::initialize(const StartPosition& s) {
   fix.sigma_h_m = sigma_m;
   fix.v_ned_mps = Eigen::Vector3d(s.v_ned[0], s.v_ned[1], s.v_ned[2]);
   fix.sigma_v_mps = s.v_known ? 1.0 : 15.0;  // unknown: a fixed wing flies at ~25 m/s in some direction
+  const bool restarting = restart_ && what.rfind("restart", 0) == 0;
+  if (restarting) {
+    fix.accel_bias_mps2 = restart_->accel_bias_mps2;
+    fix.gyro_bias_radps = restart_->gyro_bias_radps;
+  }
   pipeline_->initialize(fix);
+  if (restarting)
+    pipeline_->restore_heading_offset(fix.t_s, restart_->heading_offset_rad, std::max(restart_->heading_offset_sigma_rad, 0.01));
   if (last_att_) pipeline_->on_attitude({last_att_->t_s, last_att_->roll_rad, last_att_->pitch_rad, last_att_->yaw_rad});
   if (last_baro_) baro_offset_m_ = p.alt_msl_m - last_baro_->pressure_alt_m;
   if (const auto alt = altitude_msl(fix.t_s)) pipeline_->on_altitude({fix.t_s, *alt});
@@ -357,11 +413,36 @@ void Service::on_fix(const fc::AutopilotFix& f) {
     start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, sigma, f.v_ned_mps, "autopilot GPS_RAW_INT", f.has_velocity});
     return;
   }
-  // GLOBAL_POSITION_INT: only once the autopilot's EKF says its horizontal position is absolute
-  // (before it has an origin it reports 0, 0 or a constant-position placeholder).
-  if (!ekf_status_ || f.t_s - ekf_status_->t_s > kEkfStatusFreshS || !ekf_status_->horiz_abs()) return;
-  start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, std::max(cfg_.init_sigma_m, cfg_.min_fix_sigma_m), f.v_ned_mps,
-              "autopilot GLOBAL_POSITION_INT", f.has_velocity});
+  if (f.msgid == mavlink::GlobalPositionInt::kId && restart_) {
+    // After our restart the autopilot has dead-reckoned from our last GPS_INPUT: its position is
+    // the best there is now, if it agrees with where the saved state says we could be.
+    const double age = std::max(0.0, unix_now_s() - restart_->wall_time_unix_s);
+    const Eigen::Vector2d v_ne = restart_->v_ned_mps.head<2>();
+    const geo::LatLon dr = geo::destination({restart_->position.lat_deg, restart_->position.lon_deg},
+                                            geo::rad2deg(std::atan2(v_ne.y(), v_ne.x())), v_ne.norm() * age);
+    const double off_m = geo::distance_m(dr, {f.lat_deg, f.lon_deg});
+    if (off_m > 200.0 + v_ne.norm() * age) {
+      if (now_s() - waiting_said_t_s_ >= kWaitingEveryS)
+        spdlog::warn("service: autopilot position {:.0f} m from the saved state's: not used", off_m);
+      return;
+    }
+    const double sigma = std::max(restart_->sigma_h_m, cfg_.min_fix_sigma_m) + 3.0 * age;
+    start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, sigma, f.v_ned_mps,
+                "restart: saved state + autopilot GLOBAL_POSITION_INT", f.has_velocity});
+    return;
+  }
+  // GLOBAL_POSITION_INT: once the autopilot's EKF says its horizontal position is absolute (before
+  // it has an origin it reports 0, 0 or a constant-position placeholder) at the start-up sigma;
+  // when it says it is dead-reckoning (it had an origin, then lost GPS: we started late or came
+  // back without a saved state) at a dead-reckoning sigma the matcher's search then narrows.
+  if (!ekf_status_ || f.t_s - ekf_status_->t_s > kEkfStatusFreshS) return;
+  if (ekf_status_->horiz_abs()) {
+    start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, std::max(cfg_.init_sigma_m, cfg_.min_fix_sigma_m), f.v_ned_mps,
+                "autopilot GLOBAL_POSITION_INT", f.has_velocity});
+  } else if (cfg_.autopilot_dr_sigma_m > 0 && std::abs(f.lat_deg) > 1e-5 && std::abs(f.lon_deg) > 1e-5) {
+    start_from({f.t_s, {f.lat_deg, f.lon_deg, f.alt_msl_m}, cfg_.autopilot_dr_sigma_m, f.v_ned_mps,
+                "autopilot GLOBAL_POSITION_INT (dead reckoning)", f.has_velocity});
+  }
 }
 
 void Service::on_hint(const fc::ReLocalizationHint& h) {
@@ -425,7 +506,87 @@ void Service::alert(uint8_t severity, const std::string& cause, const std::strin
   fc_->post_statustext(severity, text);
 }
 
+void Service::start_from_saved_state(double now) {
+  const SavedState& r = *restart_;
+  const double age = std::max(0.0, unix_now_s() - r.wall_time_unix_s);
+  const Eigen::Vector2d v_ne = r.v_ned_mps.head<2>();
+  const geo::LatLon p = geo::destination({r.position.lat_deg, r.position.lon_deg},
+                                         geo::rad2deg(std::atan2(v_ne.y(), v_ne.x())), v_ne.norm() * age);
+  // Straight-line dead reckoning of a fixed wing that may have turned: half its speed per second.
+  const double sigma = std::max(r.sigma_h_m, cfg_.min_fix_sigma_m) + 0.5 * v_ne.norm() * age + 10.0;
+  const double alt = altitude_msl(now).value_or(r.position.alt_m);
+  start_from({now, {p.lat_deg, p.lon_deg, alt}, sigma, {r.v_ned_mps.x(), r.v_ned_mps.y(), r.v_ned_mps.z()},
+              "restart: saved state dead-reckoned", true});
+}
+
+void Service::update_lifecycle(double now, const estimation::eskf::GpsOutputSnapshot& out) {
+  LifeInputs in;
+  in.t_s = now;
+  in.autopilot_alive = fc_->autopilot_alive();
+  if (!in.autopilot_alive) autopilot_alive_since_s_ = -1.0;
+  else if (autopilot_alive_since_s_ < 0) autopilot_alive_since_s_ = now;
+  in.initialized = initialized_;
+  in.estimate_valid = initialized_ && out.valid;
+  in.invalid_reason = estimation::eskf::to_string(out.invalid_reason);
+  in.camera_expected = capture_ != nullptr;
+  in.camera_ok = !camera_lost_said_;
+  in.relocalizing = initialized_ && pipeline_->sat_match_state() == 2;
+  in.sigma_h_m = out.sigma_h_m;
+  const auto t = life_.update(in);
+  gps_allowed_.store(life_.gps_allowed(), std::memory_order_release);
+  if (t) {
+    spdlog::info("service: {} -> {}: {}", to_string(t->from), to_string(t->to), t->reason);
+    const uint8_t severity = t->to == LifeState::kFailsafe ? MAV_SEVERITY_CRITICAL
+                             : t->to == LifeState::kRunning || t->to == LifeState::kInit ? MAV_SEVERITY_INFO
+                                                                                           : MAV_SEVERITY_WARNING;
+    fc_->post_statustext(severity, std::string("orthonav: ") + to_string(t->to) + ": " + t->reason);
+  }
+  if (t || now - last_life_status_t_s_ >= 0.5) {
+    last_life_status_t_s_ = now;
+    nlohmann::json hist = nlohmann::json::array();
+    for (const auto& h : life_.history())
+      hist.push_back({{"t_s", h.t_s - started_t_s_}, {"from", to_string(h.from)}, {"to", to_string(h.to)}, {"reason", h.reason}});
+    nlohmann::json j = {{"state", to_string(life_.state())},
+                        {"reason", life_.reason()},
+                        {"since_s", life_.since_s() - started_t_s_},
+                        {"gps_input_allowed", life_.gps_allowed()},
+                        {"transitions", hist}};
+    std::lock_guard lock(status_mutex_);
+    life_status_ = std::move(j);
+  }
+}
+
+void Service::save_state_if_due(double now, const estimation::eskf::GpsOutputSnapshot& out) {
+  if (cfg_.state_file.empty() || !out.valid || now - last_save_t_s_ < 1.0) return;
+  last_save_t_s_ = now;
+  const auto& x = pipeline_->filter().filter().state();
+  SavedState st;
+  st.wall_time_unix_s = unix_now_s();
+  st.position = out.position;
+  st.v_ned_mps = out.v_ned_mps;
+  st.sigma_h_m = out.sigma_h_m;
+  const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+  st.roll_rad = e.roll, st.pitch_rad = e.pitch, st.yaw_rad = e.yaw;
+  st.accel_bias_mps2 = x.b_accel_mps2;
+  st.gyro_bias_radps = x.b_gyro_radps;
+  st.heading_offset_rad = pipeline_->heading_offset_rad();
+  st.heading_offset_sigma_rad = pipeline_->heading_offset_sigma_rad(now);
+  st.source = out.source;
+  {
+    std::lock_guard lock(state_mutex_);
+    state_to_write_ = st;
+  }
+  state_cv_.notify_one();
+}
+
 void Service::after_step(double now) {
+  if (!initialized_) {
+    // A restart with no position from the autopilot 3 s after its link is up: the saved state, dead-reckoned.
+    if (restart_ && !pending_start_ && autopilot_alive_since_s_ >= 0 && now - autopilot_alive_since_s_ > 3.0 &&
+        now - last_imu_t_s_ < 0.2)
+      start_from_saved_state(now);
+    update_lifecycle(now, estimation::eskf::GpsOutputSnapshot{});
+  }
   if (!initialized_) {
     if (now - waiting_said_t_s_ >= kWaitingEveryS) {
       waiting_said_t_s_ = now;
@@ -465,6 +626,8 @@ void Service::after_step(double now) {
     }
   }
   const auto out = pipeline_->gps_output(now);
+  update_lifecycle(now, out);
+  save_state_if_due(now, out);
   if (recorder_ && out.valid && now - last_record_t_s_ >= 0.1) {
     last_record_t_s_ = now;
     recorder_->sent(out);
@@ -515,6 +678,13 @@ nlohmann::json Service::status() const {
   j["estimator"]["frames_processed"] = frames_processed_.load();
   j["estimator"]["frames_superseded"] = frames_superseded_.load();
   j["estimator"]["inbox_dropped"] = inbox_dropped_.load();
+  {
+    std::lock_guard lock(status_mutex_);
+    j["lifecycle"] = life_status_;
+  }
+  if (!cfg_.state_file.empty())
+    j["state_file"] = {{"path", cfg_.state_file}, {"at_start", state_note_}, {"writes", state_writes_.load()},
+                       {"write_errors", state_write_errors_.load()}};
   if (capture_) j["camera"] = camera::to_json(capture_->stats());
   if (map_) {
     const auto m = map_->stats();

@@ -21,6 +21,8 @@
 #include "camera/capture.hpp"
 #include "fc/fc_link.hpp"
 #include "pipeline/nav_pipeline.hpp"
+#include "service/lifecycle.hpp"
+#include "service/state_file.hpp"
 
 namespace orthonav::maps {
 class TiledMap;
@@ -53,6 +55,10 @@ struct ServiceConfig {
   double max_input_age_s = 0.5;        // no IMU or measurement for this long: GPS_INPUT stops
   double frame_wait_s = 0.3;           // a frame waits at most this long for the IMU to reach it
   std::string record_dir;              // --record DIR: write a replay dataset of the run
+  std::string state_file;              // --state-file: restart recovery (S3); "" off
+  double state_max_age_s = 600.0;      // an older saved state is refused
+  double failsafe_after_s = 10.0;      // S2: no valid estimate this long -> FAILSAFE
+  double autopilot_dr_sigma_m = 300.0; // start from a dead-reckoning autopilot's position at this sigma; 0: never
 };
 
 class Recorder;
@@ -91,6 +97,11 @@ class Service {
     bool v_known = false;  // false: a fixed wing flying at an unknown velocity
   };
   void start_from(const StartPosition& s);
+  // Restart recovery: the saved state's start position, dead-reckoned to now, when the autopilot
+  // gave none (its GLOBAL_POSITION_INT is preferred: it dead-reckoned through our outage).
+  void start_from_saved_state(double now);
+  void update_lifecycle(double now, const estimation::eskf::GpsOutputSnapshot& out);
+  void save_state_if_due(double now, const estimation::eskf::GpsOutputSnapshot& out);
   void initialize(const StartPosition& s);
   std::optional<double> altitude_msl(double t_s) const;
   void alert(uint8_t severity, const std::string& cause, const std::string& text, double now, double every_s = 10.0);
@@ -134,6 +145,19 @@ class Service {
   std::map<std::string, double> alert_t_s_;
   std::size_t attempts_seen_ = 0;
   double started_t_s_ = 0.0, last_record_t_s_ = -1e300, last_status_t_s_ = -1e300;
+
+  // Lifecycle (nav thread) and its gate on GPS_INPUT (read by the timer thread).
+  Lifecycle life_;
+  std::atomic<bool> gps_allowed_{false};
+  nlohmann::json life_status_;  // under status_mutex_
+  std::optional<SavedState> restart_;  // a saved state accepted at start-up
+  double last_save_t_s_ = -1e300, last_life_status_t_s_ = -1e300, autopilot_alive_since_s_ = -1.0;
+  std::string state_note_;  // what happened to the state file at start-up (status)
+  std::thread state_writer_;
+  std::mutex state_mutex_;
+  std::condition_variable state_cv_;
+  std::optional<SavedState> state_to_write_;
+  std::atomic<uint64_t> state_writes_{0}, state_write_errors_{0};
 
   // Telemetry and status (written by the nav thread).
   std::atomic<float> gps_conf_{0.0f}, gps_drift_m_{0.0f}, sat_match_{0.0f};
