@@ -7,7 +7,7 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libopencv-dev libgeographiclib-dev libgdal-dev gdal-bin
   libyaml-cpp-dev libcli11-dev libspdlog-dev nlohmann-json3-dev
-  libexif-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev libcpp-httplib-dev
+  libexif-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev libcpp-httplib-dev libsystemd-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   gstreamer1.0-plugins-base   # videotestsrc/videoconvert: the camera tests' GStreamer source
   clang libclang-rt-14-dev   # libFuzzer + sanitizers for the MAVLink parser fuzz test

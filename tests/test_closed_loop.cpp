@@ -103,6 +103,16 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
   EXPECT_EQ(f.status["estimator"]["init_source"], "autopilot GPS_RAW_INT");
   EXPECT_GT(f.status["estimator"]["nav"]["fixes_fused"].get<int>(), 20);
   EXPECT_EQ(f.status["fc"]["ingest"]["imu_msgid"], 27);  // HIGHRES_IMU refused: RAW_IMU, as on ArduPlane
+  // The lifecycle through the flight, as a table: the 6 s outage is the autopilot lost, then back.
+  bool lost = false, back = false;
+  std::printf("[closed loop demo] lifecycle:\n| t (s) | from | to | reason |\n|---|---|---|---|\n");
+  for (const auto& t : f.status["lifecycle"]["transitions"]) {
+    std::printf("| %.1f | %s | %s | %s |\n", t["t_s"].get<double>(), t["from"].get<std::string>().c_str(),
+                t["to"].get<std::string>().c_str(), t["reason"].get<std::string>().c_str());
+    if (t["to"] == "WAIT_FC" && t["reason"] == "autopilot link lost") lost = true;
+    if (lost && t["to"] == "RUNNING") back = true;
+  }
+  EXPECT_TRUE(lost && back);
 
   // The recording replayed offline (the same pipeline, matching in line): close to the live run.
   const auto report = orthonav::replay::replay_dataset(f.dir / "rec", f.dir / "replay", {});

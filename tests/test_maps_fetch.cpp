@@ -27,6 +27,7 @@
 #include "maps/tile_import.hpp"
 #include "maps/tiled_map.hpp"
 #include "tilefetch/tile_fetcher.hpp"
+#include "maps_test_support.hpp"
 
 // Last: it pulls in <resolv.h>, whose `_res` macro breaks Eigen headers included after it.
 #include <httplib.h>
@@ -37,7 +38,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-const std::string kFtan = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
 
 fs::path temp_dir(const std::string& name) {
   const fs::path d = fs::temp_directory_path() / ("orthonav_maps_fetch_" + name + "_" + std::to_string(::getpid()));
@@ -46,17 +46,9 @@ fs::path temp_dir(const std::string& name) {
   return d;
 }
 
-// What the server holds: the bundled orthophoto as z18 tiles with a z17 level.
+// What the server holds: the bundled orthophoto as z18 tiles with a z17 level (and below).
 const std::string& origin_store() {
-  static const std::string path = [] {
-    const std::string p = (temp_dir("origin") / "origin.mbtiles").string();
-    maps::MbtilesStore s(p, maps::MbtilesStore::Mode::kReadWrite);
-    maps::ImportOptions o;
-    o.zoom = 18;
-    o.min_zoom = 17;
-    maps::import_raster(kFtan, s, o);
-    return p;
-  }();
+  static const std::string path = maps::mtest::cached_ftan_store(15);
   return path;
 }
 
@@ -498,7 +490,8 @@ TEST(TileFetchCli, RunPreloadsTheStoresCorridorAndReportsTheMap) {
                     &out),
             0)
       << out;
-  const size_t expected = maps::corridor_tiles(line, 300.0, 18).size() + maps::corridor_tiles(line, 300.0, 17).size();
+  size_t expected = 0;  // --preload-min-gsd-m 0.3: every zoom of the store, 18 down to 15
+  for (int z = 18; z >= 15; --z) expected += maps::corridor_tiles(line, 300.0, z).size();
   EXPECT_NE(out.find("corridor +/- 300 m preloaded, " + std::to_string(expected) + " tiles"), std::string::npos) << out;
   EXPECT_NE(out.find("\"preloaded_tiles\":" + std::to_string(expected)), std::string::npos) << out;
   EXPECT_NE(out.find("\"disk_reads_after_preload\":0"), std::string::npos) << out;

@@ -17,6 +17,7 @@
 #include "maps/tile_import.hpp"
 #include "maps/tiled_map.hpp"
 #include "vision/cpu_matcher.hpp"
+#include "maps_test_support.hpp"
 #include "vision_test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -24,7 +25,7 @@ using namespace orthonav;
 
 namespace {
 
-const std::string kFtan = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
+const std::string& kFtan = maps::mtest::kFtan;
 
 fs::path temp_dir(const std::string& name) {
   const fs::path d = fs::temp_directory_path() / ("orthonav_maps_store_" + name + "_" + std::to_string(::getpid()));
@@ -37,20 +38,9 @@ void write(const fs::path& p, const std::string& text) {
   std::ofstream(p) << text;
 }
 
-// The bundled orthophoto imported once per test binary (z18, overviews to z15).
+// The bundled orthophoto imported once for all test processes (z18, overviews to z15).
 const std::string& ftan_store() {
-  static const std::string path = [] {
-    const fs::path d = temp_dir("ftan");
-    const std::string p = (d / "ftan.mbtiles").string();
-    maps::MbtilesStore store(p, maps::MbtilesStore::Mode::kReadWrite);
-    maps::ImportOptions o;
-    o.min_zoom = 15;
-    o.capture_date = "2021-07-01";
-    const auto r = maps::import_raster(kFtan, store, o);
-    EXPECT_EQ(r.zoom, 18);
-    maps::write_standard_metadata(store, "ftan", "(c) swisstopo", "test");
-    return p;
-  }();
+  static const std::string path = maps::mtest::cached_ftan_store(15);
   return path;
 }
 
@@ -111,7 +101,7 @@ TEST(FlightPlan, ReadsWaypointFileCsvKmlAndGpx) {
   ASSERT_EQ(p.waypoints.size(), 3u);
   EXPECT_DOUBLE_EQ(p.waypoints[2].lat_deg, 46.805);
 
-  write(d / "r.csv", "lat_deg,lon_deg\n46.8,10.22\n46.81,10.23\n");
+  write(d / "r.csv", "# a route\nlat_deg,lon_deg,alt_agl_m\n46.8,10.22,400\n46.81,10.23,400\n");  // the simulator's route format
   p = maps::read_flight_plan((d / "r.csv").string());
   ASSERT_EQ(p.waypoints.size(), 2u);
   EXPECT_DOUBLE_EQ(p.waypoints[1].lon_deg, 10.23);

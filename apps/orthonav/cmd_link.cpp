@@ -239,6 +239,10 @@ void add_run(CLI::App& app, Action& action) {
   cmd->add_option("--failsafe-after-s", cfg->failsafe_after_s,
                   "no valid estimate this long: FAILSAFE (GPS_INPUT withheld until 3 s of valid estimate)")
       ->default_val(10.0)->check(CLI::Range(1.0, 600.0));
+  cmd->add_option("--debug-hang-nav-after-s", cfg->debug_hang_nav_after_s,
+                  "fault injection: the navigation thread stops working after this long (to check a systemd watchdog "
+                  "restarts the service); never in flight")
+      ->group("Fault injection");
   cmd->add_option("--map-cache-mb", cfg->map_cache_mb, "decoded map tiles kept beyond the corridor")->default_val(256);
   cmd->add_option("--dem", cfg->dem, "terrain heights (GDAL raster); default flat --ground-elevation-m");
   cmd->add_option("--ground-elevation-m", cfg->ground_elevation_m, "flat ground height (MSL) when there is no DEM")

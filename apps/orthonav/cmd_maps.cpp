@@ -26,10 +26,7 @@ namespace {
 std::atomic<bool> g_cancel{false};
 extern "C" void on_sigint(int) { g_cancel = true; }
 
-fs::path default_profiles() {
-  if (const char* env = std::getenv("ORTHONAV_DATA_DIR")) return fs::path(env) / "tile_sources.yaml";
-  return fs::path(ORTHONAV_DATA_DIR) / "tile_sources.yaml";
-}
+fs::path default_profiles() { return data_dir() / "tile_sources.yaml"; }
 
 std::string mb(double bytes) {
   char b[32];

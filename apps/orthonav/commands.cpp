@@ -39,11 +39,17 @@ namespace {
 
 constexpr const char* kDemoAttribution = "Imagery (c) swisstopo (SWISSIMAGE, Ftan)";
 
-// The repo's data/ folder; ORTHONAV_DATA_DIR in the environment overrides the build-time path.
+}  // namespace
+
+// The repo's data/ folder, or the package's /usr/share/orthonav; ORTHONAV_DATA_DIR in the
+// environment overrides both.
 fs::path data_dir() {
   if (const char* env = std::getenv("ORTHONAV_DATA_DIR")) return env;
-  return ORTHONAV_DATA_DIR;
+  if (fs::exists(ORTHONAV_DATA_DIR)) return ORTHONAV_DATA_DIR;
+  return "/usr/share/orthonav";
 }
+
+namespace {
 
 void print_report(const replay::ReplayReport& report) {
   if (report.frames_unreadable > 0) std::cout << "frames unreadable (skipped): " << report.frames_unreadable << "\n";

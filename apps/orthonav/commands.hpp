@@ -4,6 +4,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <filesystem>
 #include <functional>
 
 namespace orthonav::app {
@@ -22,6 +23,9 @@ void add_mavlink(CLI::App& app, Action& action);  // cmd_link.cpp
 void add_autopilot_sim(CLI::App& app, Action& action);  // cmd_autopilot_sim.cpp
 void add_camera(CLI::App& app, Action& action);         // cmd_autopilot_sim.cpp
 void add_maps(CLI::App& app, Action& action);           // cmd_maps.cpp
+
+// The bundled data (tile source profiles, the demo's imagery and route, cameras).
+std::filesystem::path data_dir();
 
 // "60:75" -> {60, 75}; throws CLI::ValidationError naming `option` and the offending text.
 std::pair<double, double> parse_span(const std::string& text, const std::string& option = "--blank");

@@ -97,7 +97,7 @@ void read_csv(const std::string& path, std::istream& in, FlightPlan& plan) {
     std::istringstream ss(line);
     double lat, lon;
     if (!(ss >> lat >> lon)) {
-      if (line_no == 1) continue;  // header
+      if (plan.waypoints.empty()) continue;  // a header before the first point
       throw MapError("flight plan '" + path + "' line " + std::to_string(line_no) + ": expected lat_deg,lon_deg");
     }
     if (!usable(lat, lon))

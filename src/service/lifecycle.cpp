@@ -29,7 +29,8 @@ std::optional<LifeTransition> Lifecycle::update(const LifeInputs& in) {
   std::string why = reason_;
   if (!in.autopilot_alive) {
     next = LifeState::kWaitFc;
-    why = state_ == LifeState::kBoot ? "waiting for the autopilot's heartbeat" : "autopilot link lost";
+    if (state_ == LifeState::kBoot) why = "waiting for the autopilot's heartbeat";
+    else if (state_ != LifeState::kWaitFc) why = "autopilot link lost";
   } else if (!in.initialized) {
     next = LifeState::kInit;
     why = "waiting for a start position (GPS fix, --init, saved state or a hint)";

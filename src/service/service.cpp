@@ -234,10 +234,16 @@ void Service::start() {
   }
   fc_->start();
   if (capture_) capture_->start();
+  // Map preloaded, link and camera opened, threads running: systemd may consider us started.
+  sd_.ready();
+  if (sd_.active())
+    spdlog::info("service: systemd notified (watchdog {})",
+                 sd_.watchdog_interval_s() > 0 ? std::to_string(sd_.watchdog_interval_s()) + " s" : "off");
 }
 
 void Service::stop() {
   if (!running_.exchange(false)) return;
+  sd_.stopping();
   if (capture_) capture_->stop();
   if (fc_) fc_->stop();
   inbox_cv_.notify_all();
@@ -270,9 +276,20 @@ void Service::nav_loop() {
       inbox_cv_.wait_for(lock, std::chrono::milliseconds(10), [this] { return !inbox_.empty() || !running_.load(); });
       batch.swap(inbox_);
     }
+    const double now = now_s();
+    if (cfg_.debug_hang_nav_after_s > 0 && now - started_t_s_ > cfg_.debug_hang_nav_after_s) {
+      // Fault injection: the navigation thread stops working (and stops feeding the watchdog).
+      batch.clear();
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      continue;
+    }
+    // The watchdog is fed from here only, so it starves when navigation hangs.
+    if (sd_.watchdog_interval_s() > 0 && now - last_watchdog_t_s_ >= sd_.watchdog_interval_s() / 3) {
+      last_watchdog_t_s_ = now;
+      sd_.watchdog();
+    }
     for (const Input& in : batch) handle(in);
     batch.clear();
-    const double now = now_s();
     try_frame(now);
     after_step(now);
   }
@@ -540,6 +557,7 @@ void Service::update_lifecycle(double now, const estimation::eskf::GpsOutputSnap
                              : t->to == LifeState::kRunning || t->to == LifeState::kInit ? MAV_SEVERITY_INFO
                                                                                            : MAV_SEVERITY_WARNING;
     fc_->post_statustext(severity, std::string("orthonav: ") + to_string(t->to) + ": " + t->reason);
+    sd_.status(std::string(to_string(t->to)) + ": " + t->reason);
   }
   if (t || now - last_life_status_t_s_ >= 0.5) {
     last_life_status_t_s_ = now;
@@ -698,6 +716,7 @@ nlohmann::json Service::status() const {
 }
 
 int run_service(const ServiceConfig& cfg, const std::atomic<bool>& stop) {
+  log_to_journal_if_under_systemd();
   Service svc(cfg);
   svc.start();
   using clock = std::chrono::steady_clock;

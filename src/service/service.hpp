@@ -23,6 +23,7 @@
 #include "pipeline/nav_pipeline.hpp"
 #include "service/lifecycle.hpp"
 #include "service/state_file.hpp"
+#include "service/systemd_notify.hpp"
 
 namespace orthonav::maps {
 class TiledMap;
@@ -59,6 +60,7 @@ struct ServiceConfig {
   double state_max_age_s = 600.0;      // an older saved state is refused
   double failsafe_after_s = 10.0;      // S2: no valid estimate this long -> FAILSAFE
   double autopilot_dr_sigma_m = 300.0; // start from a dead-reckoning autopilot's position at this sigma; 0: never
+  double debug_hang_nav_after_s = 0.0; // fault injection: the navigation thread stops working (watchdog checks)
 };
 
 class Recorder;
@@ -146,6 +148,8 @@ class Service {
   std::size_t attempts_seen_ = 0;
   double started_t_s_ = 0.0, last_record_t_s_ = -1e300, last_status_t_s_ = -1e300;
 
+  SystemdNotifier sd_;
+  double last_watchdog_t_s_ = -1e300;
   // Lifecycle (nav thread) and its gate on GPS_INPUT (read by the timer thread).
   Lifecycle life_;
   std::atomic<bool> gps_allowed_{false};
