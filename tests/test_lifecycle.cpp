@@ -56,7 +56,7 @@ TEST(Lifecycle, WalksFromBootToRunningAndAnnouncesEachTransition) {
 }
 
 TEST(Lifecycle, DegradesOnCameraLossRelocalizationAndDriftThenRecovers) {
-  Lifecycle life;
+  Lifecycle life(LifeConfig{10.0, 3.0, 0.0});
   life.update(good(0.0));
   ASSERT_EQ(life.state(), LifeState::kRunning);
   auto in = good(1.0);
@@ -83,8 +83,27 @@ TEST(Lifecycle, DegradesOnCameraLossRelocalizationAndDriftThenRecovers) {
   EXPECT_EQ(t->to, LifeState::kRunning);
 }
 
+TEST(Lifecycle, AShortRelocalizationIsNotAnnounced) {
+  Lifecycle life;  // degrade_hold_s 2
+  life.update(good(0.0));
+  auto in = good(1.0);
+  in.relocalizing = true;
+  EXPECT_FALSE(life.update(in));
+  in.t_s = 2.5;
+  EXPECT_FALSE(life.update(in));
+  EXPECT_EQ(life.state(), LifeState::kRunning);
+  EXPECT_FALSE(life.update(good(2.6))) << "over before the hold: no transition at all";
+  in.t_s = 3.0;
+  EXPECT_FALSE(life.update(in));
+  in.t_s = 5.1;
+  const auto t = life.update(in);
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->to, LifeState::kDegraded);
+  EXPECT_EQ(t->reason, "re-localizing");
+}
+
 TEST(Lifecycle, FailsafeAfterTenSecondsWithoutAValidEstimateAndResumesAfterThreeValid) {
-  Lifecycle life(LifeConfig{10.0, 3.0});
+  Lifecycle life(LifeConfig{10.0, 3.0, 0.0});
   life.update(good(0.0));
   auto bad = good(1.0);
   bad.estimate_valid = false;

@@ -239,6 +239,11 @@ void add_run(CLI::App& app, Action& action) {
   cmd->add_option("--failsafe-after-s", cfg->failsafe_after_s,
                   "no valid estimate this long: FAILSAFE (GPS_INPUT withheld until 3 s of valid estimate)")
       ->default_val(10.0)->check(CLI::Range(1.0, 600.0));
+  cmd->add_option("--api-bind", cfg->api_bind, "address of the local HTTP API (another than loopback needs --api-token)")
+      ->default_val("127.0.0.1");
+  cmd->add_option("--api-port", cfg->api_port, "port of the HTTP API (/status, /metrics, /hint, /openapi.json); -1: none")
+      ->default_val(8000);
+  cmd->add_option("--api-token", cfg->api_token, "bearer token every API request must carry");
   cmd->add_option("--debug-hang-nav-after-s", cfg->debug_hang_nav_after_s,
                   "fault injection: the navigation thread stops working after this long (to check a systemd watchdog "
                   "restarts the service); never in flight")

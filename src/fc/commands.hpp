@@ -17,6 +17,7 @@ struct ReLocalizationHint {
   double t_s = 0.0;        // when it arrived, on our clock
   uint8_t from_sysid = 0;  // who sent it (for the log)
   uint8_t from_compid = 0;
+  double sigma_m = 200.0;  // how far off the operator may be (MAV_CMD_USER_1 carries none; the HTTP API may)
 };
 
 enum class CommandVerdict {

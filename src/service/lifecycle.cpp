@@ -59,10 +59,13 @@ std::optional<LifeTransition> Lifecycle::update(const LifeInputs& in) {
     if (in.camera_expected && !in.camera_ok) degraded = "camera lost: IMU only";
     else if (in.relocalizing) degraded = "re-localizing";
     else if (in.sigma_h_m > in.drift_budget_m) degraded = "drift budget exceeded";
-    if (!degraded.empty()) {
+    if (degraded.empty()) soft_since_s_ = -1.0;
+    else if (soft_since_s_ < 0) soft_since_s_ = in.t_s;
+    // A short re-localization search is normal flight: only a lasting one is announced.
+    if (!degraded.empty() && (state_ == LifeState::kDegraded || in.t_s - soft_since_s_ >= c_.degrade_hold_s)) {
       next = LifeState::kDegraded;
       why = degraded;
-    } else {
+    } else if (degraded.empty() || state_ != LifeState::kDegraded) {
       next = LifeState::kRunning;
       why = "navigating";
     }

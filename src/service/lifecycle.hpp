@@ -29,6 +29,7 @@ struct LifeInputs {
 struct LifeConfig {
   double failsafe_after_s = 10.0;  // S2: no valid estimate this long -> FAILSAFE
   double resume_after_s = 3.0;     // a valid estimate this long leaves FAILSAFE
+  double degrade_hold_s = 2.0;     // camera loss, re-localization, drift: DEGRADED once they last this long
 };
 
 struct LifeTransition {
@@ -54,7 +55,7 @@ class Lifecycle {
   LifeState state_ = LifeState::kBoot;
   std::string reason_ = "starting";
   double since_s_ = 0.0;
-  double invalid_since_s_ = -1.0, valid_since_s_ = -1.0;
+  double invalid_since_s_ = -1.0, valid_since_s_ = -1.0, soft_since_s_ = -1.0;
   std::deque<LifeTransition> history_;
 };
 

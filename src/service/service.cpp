@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "api/api.hpp"
 #include "geo/attitude.hpp"
 #include "link/connection.hpp"
 #include "maps/dem.hpp"
@@ -160,6 +161,8 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   };
   fc_ = std::make_unique<fc::FcLink>(cfg_.fc, std::move(transport), std::move(cb), provider, telemetry);
   life_ = Lifecycle(LifeConfig{cfg_.failsafe_after_s, 3.0});
+  life_status_ = {{"state", to_string(life_.state())}, {"reason", life_.reason()}, {"since_s", 0.0},
+                  {"gps_input_allowed", false}, {"transitions", nlohmann::json::array()}};
   if (!cfg_.state_file.empty()) {
     const auto loaded = load_state(cfg_.state_file, unix_now_s(), cfg_.state_max_age_s);
     if (const auto* saved = std::get_if<SavedState>(&loaded)) {
@@ -190,9 +193,42 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
     capture_ = std::make_unique<camera::CaptureThread>(camera::make_frame_source(cfg_.camera, so), camera_cfg_,
                                                        so.clock, frames_);
   }
+  start_api();
 }
 
-Service::~Service() { stop(); }
+void Service::start_api() {
+  if (cfg_.api_port < 0) return;
+  api::ApiConfig ac;
+  ac.bind = cfg_.api_bind;
+  ac.port = cfg_.api_port;
+  ac.token = cfg_.api_token;
+  api::ApiHandlers handlers;
+  handlers.status = [this] { return status(); };
+  handlers.hint = [this](const api::HintRequest& r) {
+    fc::ReLocalizationHint h;
+    h.lat_deg = r.lat_deg;
+    h.lon_deg = r.lon_deg;
+    h.sigma_m = r.sigma_m;
+    h.t_s = now_s();
+    spdlog::info("service: hint from the HTTP API: {:.6f}, {:.6f} (sigma {:.0f} m)", r.lat_deg, r.lon_deg, r.sigma_m);
+    push(h);
+    return true;
+  };
+  try {
+    api_ = std::make_unique<api::HttpApi>(ac, handlers);
+    api_note_ = "listening on " + ac.bind + ":" + std::to_string(api_->port());
+    spdlog::info("service: HTTP API {}", api_note_);
+  } catch (const std::runtime_error& e) {
+    // The API serves the AI computer and the crew; navigation goes on without it.
+    api_note_ = e.what();
+    spdlog::error("service: {}", api_note_);
+  }
+}
+
+Service::~Service() {
+  api_.reset();  // no request may reach a half-destroyed service
+  stop();
+}
 
 void Service::start() {
   if (running_.exchange(true)) return;
@@ -472,13 +508,13 @@ void Service::on_hint(const fc::ReLocalizationHint& h) {
       pending_hint_ = h;
       return;
     }
-    start_from({h.t_s, {h.lat_deg, h.lon_deg, *alt}, 200.0, {0, 0, 0}, "operator hint"});
+    start_from({h.t_s, {h.lat_deg, h.lon_deg, *alt}, h.sigma_m, {0, 0, 0}, "operator hint"});
     if (!initialized_) {
       pending_hint_ = h;  // searched around once the filter starts
       return;
     }
   }
-  if (pipeline_->on_hint(std::max(h.t_s, last_imu_t_s_), {h.lat_deg, h.lon_deg}))
+  if (pipeline_->on_hint(std::max(h.t_s, last_imu_t_s_), {h.lat_deg, h.lon_deg}, h.sigma_m))
     spdlog::info("service: operator hint {:.6f}, {:.6f}: searching around it", h.lat_deg, h.lon_deg);
 }
 
@@ -700,6 +736,7 @@ nlohmann::json Service::status() const {
     std::lock_guard lock(status_mutex_);
     j["lifecycle"] = life_status_;
   }
+  j["api"] = api_note_;
   if (!cfg_.state_file.empty())
     j["state_file"] = {{"path", cfg_.state_file}, {"at_start", state_note_}, {"writes", state_writes_.load()},
                        {"write_errors", state_write_errors_.load()}};

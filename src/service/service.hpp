@@ -28,6 +28,9 @@
 namespace orthonav::maps {
 class TiledMap;
 }
+namespace orthonav::api {
+class HttpApi;
+}
 
 namespace orthonav::service {
 
@@ -61,6 +64,9 @@ struct ServiceConfig {
   double failsafe_after_s = 10.0;      // S2: no valid estimate this long -> FAILSAFE
   double autopilot_dr_sigma_m = 300.0; // start from a dead-reckoning autopilot's position at this sigma; 0: never
   double debug_hang_nav_after_s = 0.0; // fault injection: the navigation thread stops working (watchdog checks)
+  std::string api_bind = "127.0.0.1";  // S5: the local HTTP API; another address needs api_token
+  int api_port = 8000;                 // -1: no API; 0: any free port
+  std::string api_token;
 };
 
 class Recorder;
@@ -149,6 +155,9 @@ class Service {
   double started_t_s_ = 0.0, last_record_t_s_ = -1e300, last_status_t_s_ = -1e300;
 
   SystemdNotifier sd_;
+  void start_api();
+  std::unique_ptr<api::HttpApi> api_;
+  std::string api_note_ = "off";
   double last_watchdog_t_s_ = -1e300;
   // Lifecycle (nav thread) and its gate on GPS_INPUT (read by the timer thread).
   Lifecycle life_;
