@@ -30,6 +30,7 @@ mkdir -p "$SEEDS" "$CORPUS"
 printf 'POST\n/hint\n\n{"lat_deg": 46.79, "lon_deg": 10.24, "sigma_m": 150}' > "$SEEDS/hint"
 printf 'GET\n/status\nBearer tok\n' > "$SEEDS/status"
 printf 'GET\n/metrics\n\n' > "$SEEDS/metrics"
+printf 'POST\n/localize\n\n{"u_px": 10, "v_px": 20, "camera": "ai", "gimbal": {"pan_deg": 45, "tilt_deg": 30, "zoom": 4}}' > "$SEEDS/localize"
 printf '{"lat_deg": 1e308, "lon_deg": -0.0, "sigma_m": null}' > "$SEEDS/raw"
 cd "$OUT"
 set +e

@@ -32,7 +32,13 @@ struct Fixture {
       hints.push_back(h);
       return true;
     };
+    handlers.localize = [this](const LocalizeRequest& r) -> nlohmann::json {
+      localizes.push_back(r);
+      if (r.u_px < 0) throw std::invalid_argument("pixel outside the image");
+      return {{"lat_deg", 46.8}, {"lon_deg", 10.2}, {"sigma_h_m", 7.5}};
+    };
   }
+  std::vector<LocalizeRequest> localizes;
   ApiResponse call(const std::string& method, const std::string& path, const std::string& body = "",
                    std::map<std::string, std::string> headers = {}) {
     return handle_request({method, path, body, std::move(headers)}, handlers, config);
@@ -200,7 +206,45 @@ TEST(HttpApi, OrthonavRunAnswersStatusAndTakesAHint) {
   r = cli.Get("/metrics");
   ASSERT_TRUE(r);
   EXPECT_NE(r->body.find("orthonav_lifecycle_state{state=\"WAIT_FC\"} 1"), std::string::npos) << r->body.substr(0, 500);
+  // No estimate yet: the service says so instead of guessing.
+  r = cli.Post("/localize", R"({"u_px": 480, "v_px": 360})", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422);
+  EXPECT_NE(r->body.find("no valid position estimate"), std::string::npos) << r->body;
+  r = cli.Post("/localize", R"({"u_px": 480, "v_px": 360, "camera": "ai"})", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422);
   int status = 0;
   waitpid(pid, &status, 0);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+}
+
+TEST(Api, LocalizeValidatesItsRequestAndPassesTheReasonItCannotLocate) {
+  Fixture f;
+  auto r = f.call("POST", "/localize", R"({"u_px": 640, "v_px": 360})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_DOUBLE_EQ(body_of(r)["sigma_h_m"].get<double>(), 7.5);
+  ASSERT_EQ(f.localizes.size(), 1u);
+  EXPECT_EQ(f.localizes[0].camera, "nav");
+  r = f.call("POST", "/localize", R"({"u_px": 10, "v_px": 20, "camera": "ai", "gimbal": {"pan_deg": 45, "tilt_deg": 30, "zoom": 4}})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(f.localizes[1].camera, "ai");
+  EXPECT_DOUBLE_EQ(f.localizes[1].pan_deg, 45.0);
+  EXPECT_DOUBLE_EQ(f.localizes[1].tilt_deg, 30.0);
+  EXPECT_DOUBLE_EQ(f.localizes[1].zoom, 4.0);
+  for (const char* bad : {R"({"u_px": 640})", R"({"u_px": "640", "v_px": 1})", R"({"u_px": 1, "v_px": 1, "camera": "ir"})",
+                          R"({"u_px": 1, "v_px": 1, "gimbal": {"tilt_deg": 30}})",
+                          R"({"u_px": 1, "v_px": 1, "camera": "ai", "gimbal": {"tilt_deg": 300}})",
+                          R"({"u_px": 1, "v_px": 1, "camera": "ai", "gimbal": {"roll_deg": 3}})",
+                          R"({"u_px": 1, "v_px": 1, "camera": "ai", "gimbal": {"zoom": 0.5}})", R"({"u_px": 1, "v_px": 1, "x": 0})"}) {
+    r = f.call("POST", "/localize", bad);
+    EXPECT_EQ(r.status, 400) << bad;
+    EXPECT_FALSE(body_of(r)["error"].get<std::string>().empty());
+  }
+  EXPECT_EQ(f.localizes.size(), 2u) << "no bad request reached the localizer";
+  r = f.call("POST", "/localize", R"({"u_px": -5, "v_px": 1})");
+  EXPECT_EQ(r.status, 422);
+  EXPECT_EQ(body_of(r)["error"], "pixel outside the image");
+  EXPECT_EQ(f.call("GET", "/localize").status, 405);
+  EXPECT_TRUE(body_of(f.call("GET", "/openapi.json"))["paths"].contains("/localize"));
 }

@@ -244,6 +244,9 @@ void add_run(CLI::App& app, Action& action) {
   cmd->add_option("--api-port", cfg->api_port, "port of the HTTP API (/status, /metrics, /hint, /openapi.json); -1: none")
       ->default_val(8000);
   cmd->add_option("--api-token", cfg->api_token, "bearer token every API request must carry");
+  cmd->add_option("--ai-camera-config", cfg->ai_camera_config,
+                  "the gimballed AI camera's intrinsics (camera YAML) for POST /localize with camera \"ai\"")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--debug-hang-nav-after-s", cfg->debug_hang_nav_after_s,
                   "fault injection: the navigation thread stops working after this long (to check a systemd watchdog "
                   "restarts the service); never in flight")

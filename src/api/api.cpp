@@ -42,6 +42,46 @@ ApiResponse parse_hint(const std::string& body, HintRequest& out) {
   return {};
 }
 
+ApiResponse parse_localize(const std::string& body, LocalizeRequest& out) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(body);
+  } catch (const nlohmann::json::exception& e) {
+    return error(400, std::string("body is not valid JSON: ") + e.what());
+  }
+  if (!j.is_object()) return error(400, "body must be a JSON object {\"u_px\": .., \"v_px\": .., \"camera\": \"nav\"|\"ai\", \"gimbal\": {..}}");
+  static const std::set<std::string> known{"u_px", "v_px", "camera", "gimbal"};
+  for (const auto& [k, v] : j.items())
+    if (!known.count(k)) return error(400, "unknown field '" + k + "' (fields: u_px, v_px, camera, gimbal)");
+  auto number = [](const nlohmann::json& o, const char* name, double& dst, bool required) -> std::string {
+    if (!o.contains(name)) return required ? std::string("missing field '") + name + "'" : "";
+    if (!o[name].is_number()) return std::string("field '") + name + "' must be a number";
+    dst = o[name].get<double>();
+    return std::isfinite(dst) ? "" : std::string("field '") + name + "' must be finite";
+  };
+  for (const auto& why : {number(j, "u_px", out.u_px, true), number(j, "v_px", out.v_px, true)})
+    if (!why.empty()) return error(400, why);
+  if (j.contains("camera")) {
+    if (!j["camera"].is_string() || (j["camera"] != "nav" && j["camera"] != "ai"))
+      return error(400, "field 'camera' must be \"nav\" or \"ai\"");
+    out.camera = j["camera"].get<std::string>();
+  }
+  if (j.contains("gimbal")) {
+    const auto& g = j["gimbal"];
+    if (!g.is_object()) return error(400, "field 'gimbal' must be an object {pan_deg, tilt_deg, zoom}");
+    static const std::set<std::string> gk{"pan_deg", "tilt_deg", "zoom"};
+    for (const auto& [k, v] : g.items())
+      if (!gk.count(k)) return error(400, "unknown gimbal field '" + k + "' (pan_deg, tilt_deg, zoom)");
+    for (const auto& why : {number(g, "pan_deg", out.pan_deg, false), number(g, "tilt_deg", out.tilt_deg, false),
+                            number(g, "zoom", out.zoom, false)})
+      if (!why.empty()) return error(400, why);
+    if (std::abs(out.pan_deg) > 360.0 || out.tilt_deg < -90.0 || out.tilt_deg > 90.0 || !(out.zoom >= 1.0 && out.zoom <= 100.0))
+      return error(400, "gimbal out of range (|pan_deg| <= 360, tilt_deg -90..90, zoom 1..100)");
+    if (out.camera != "ai") return error(400, "a gimbal belongs to camera \"ai\"");
+  }
+  return {};
+}
+
 void flatten(const nlohmann::json& j, const std::string& name, std::ostringstream& out) {
   if (j.is_object()) {
     for (const auto& [k, v] : j.items()) {
@@ -75,7 +115,7 @@ std::string prometheus_text(const nlohmann::json& status) {
 }
 
 const nlohmann::json& openapi_document() {
-  static const nlohmann::json doc = nlohmann::json::parse(R"({
+  static const nlohmann::json doc = nlohmann::json::parse(R"json({
   "openapi": "3.0.3",
   "info": {"title": "orthonav local API", "version": "1"},
   "components": {"securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}}},
@@ -93,8 +133,20 @@ const nlohmann::json& openapi_document() {
                        "sigma_m": {"type": "number", "minimum": 5, "maximum": 5000, "default": 200}}}}}},
       "responses": {"202": {"description": "queued for the navigation thread"},
                     "400": {"description": "invalid request, with the reason"}}}},
+    "/localize": {"post": {"summary": "the ground point a camera pixel sees, with its accuracy (S6)",
+      "requestBody": {"required": true, "content": {"application/json": {"schema": {
+        "type": "object", "additionalProperties": false, "required": ["u_px", "v_px"],
+        "properties": {"u_px": {"type": "number"}, "v_px": {"type": "number"},
+                       "camera": {"type": "string", "enum": ["nav", "ai"], "default": "nav"},
+                       "gimbal": {"type": "object", "additionalProperties": false,
+                                  "properties": {"pan_deg": {"type": "number", "default": 0},
+                                                 "tilt_deg": {"type": "number", "default": 90, "description": "below the horizontal"},
+                                                 "zoom": {"type": "number", "minimum": 1, "default": 1}}}}}}}},
+      "responses": {"200": {"description": "lat_deg, lon_deg, alt_m, sigma_h_m (DRMS), cov_ne_m2, slant_range_m, terrain"},
+                    "400": {"description": "invalid request"},
+                    "422": {"description": "cannot be located now (no estimate, above the horizon, ...)"}}}},
     "/openapi.json": {"get": {"summary": "this document", "responses": {"200": {"description": "OpenAPI 3"}}}}
-  }})");
+  }})json");
   return doc;
 }
 
@@ -110,7 +162,8 @@ ApiResponse handle_request(const ApiRequest& req, const ApiHandlers& h, const Ap
       const char* path;
       const char* method;
     };
-    static const Route routes[] = {{"/status", "GET"}, {"/metrics", "GET"}, {"/hint", "POST"}, {"/openapi.json", "GET"}};
+    static const Route routes[] = {{"/status", "GET"}, {"/metrics", "GET"}, {"/hint", "POST"}, {"/localize", "POST"},
+                                   {"/openapi.json", "GET"}};
     bool path_known = false;
     for (const auto& r : routes) {
       if (req.path != r.path) continue;
@@ -122,6 +175,16 @@ ApiResponse handle_request(const ApiRequest& req, const ApiHandlers& h, const Ap
     if (req.path == "/metrics")
       return {200, "text/plain; version=0.0.4", prometheus_text(h.status ? h.status() : nlohmann::json::object())};
     if (req.path == "/openapi.json") return json_response(200, openapi_document());
+    if (req.path == "/localize") {
+      LocalizeRequest lr;
+      if (ApiResponse bad = parse_localize(req.body, lr); bad.status != 200) return bad;
+      if (!h.localize) return error(503, "object localization is not available");
+      try {
+        return json_response(200, h.localize(lr));
+      } catch (const std::invalid_argument& e) {
+        return error(422, e.what());
+      }
+    }
     // POST /hint
     HintRequest hint;
     if (ApiResponse bad = parse_hint(req.body, hint); bad.status != 200) return bad;

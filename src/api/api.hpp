@@ -1,5 +1,6 @@
 // The local HTTP API (S5) for the onboard AI computer and the ground crew's tools: GET /status,
-// GET /metrics (Prometheus text), POST /hint (the same path as MAV_CMD_USER_1), GET /openapi.json.
+// GET /metrics (Prometheus text), POST /hint (the same path as MAV_CMD_USER_1), POST /localize
+// (where is the object at this pixel, S6), GET /openapi.json.
 // handle_request is the whole API as a pure function of the request (validated strictly, every
 // bad request a 4xx with a message); HttpApi serves it with cpp-httplib.
 #pragma once
@@ -24,10 +25,20 @@ struct HintRequest {
   double lat_deg = 0.0, lon_deg = 0.0, sigma_m = 200.0;
 };
 
+// POST /localize: a pixel of the nav camera, or of the AI camera with its gimbal (S6).
+struct LocalizeRequest {
+  double u_px = 0.0, v_px = 0.0;
+  std::string camera = "nav";  // "nav" or "ai"
+  double pan_deg = 0.0, tilt_deg = 90.0, zoom = 1.0;  // the AI camera's gimbal
+};
+
 struct ApiHandlers {
   std::function<nlohmann::json()> status;
   // True when the hint was queued for the navigation thread.
   std::function<bool(const HintRequest&)> hint;
+  // The ground point as JSON; throws std::invalid_argument (-> 422) when the request cannot be
+  // located (no estimate, ray above the horizon, no AI camera configured), with the reason.
+  std::function<nlohmann::json(const LocalizeRequest&)> localize;
 };
 
 struct ApiRequest {

@@ -35,7 +35,7 @@ HttpApi::HttpApi(ApiConfig config, ApiHandlers handlers) : impl_(std::make_uniqu
     res.status = out.status;
     res.set_content(out.body, out.content_type.c_str());
   };
-  for (const char* path : {"/status", "/metrics", "/hint", "/openapi.json", R"(/.*)"}) {
+  for (const char* path : {"/status", "/metrics", "/hint", "/localize", "/openapi.json", R"(/.*)"}) {
     srv.Get(path, serve);
     srv.Post(path, serve);
     srv.Put(path, serve);

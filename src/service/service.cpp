@@ -10,6 +10,7 @@
 #include <iostream>
 
 #include "api/api.hpp"
+#include "localize/object_localizer.hpp"
 #include "geo/attitude.hpp"
 #include "link/connection.hpp"
 #include "maps/dem.hpp"
@@ -82,6 +83,7 @@ std::shared_ptr<const maps::TiledMap> open_mission_map(const ServiceConfig& cfg)
 Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   auto transport = link::make_transport(link::parse_connection(cfg_.fc_connection));
   camera_cfg_ = cfg_.camera_config.empty() ? camera::default_camera_config() : camera::load_camera_config(cfg_.camera_config);
+  if (!cfg_.ai_camera_config.empty()) ai_camera_ = camera::load_camera_config(cfg_.ai_camera_config).model;
 
   pipeline::PipelineConfig pc;
   pc.camera = camera_cfg_.model;
@@ -91,6 +93,7 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   pc.eskf.history_s = 3.0;  // a fix may take this long from exposure to the filter (queue + match)
   if (!cfg_.imu_only && !cfg_.dem.empty()) {
     pc.dem = std::make_shared<maps::Dem>(maps::Dem::open(cfg_.dem));
+    dem_ = pc.dem;
     spdlog::info("service: terrain {}", pc.dem->description());
   }
   if (!cfg_.imu_only && !cfg_.map.empty()) {
@@ -196,6 +199,46 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   start_api();
 }
 
+nlohmann::json Service::localize(const api::LocalizeRequest& r) {
+  const double now = now_s();
+  const auto out = pipeline_->gps_output(now);  // the seqlocked predictor: safe from any thread
+  if (!initialized_flag_.load() || !out.valid) throw std::invalid_argument("no valid position estimate now");
+  std::optional<fc::AttitudeSample> att;
+  double off = 0.0, off_sigma = 0.02;
+  {
+    std::lock_guard lock(att_mutex_);
+    att = att_now_;
+    off = heading_offset_now_rad_;
+    off_sigma = heading_offset_sigma_now_rad_;
+  }
+  if (!att || now - att->t_s > 1.0) throw std::invalid_argument("no recent attitude from the autopilot");
+  dataset::CameraModel cam = camera_cfg_.model;
+  if (r.camera == "ai") {
+    if (!ai_camera_) throw std::invalid_argument("no AI camera configured (give --ai-camera-config)");
+    cam = localize::gimballed_camera(*ai_camera_, {r.pan_deg, r.tilt_deg, r.zoom});
+  }
+  localize::AircraftState a;
+  a.position = out.position;
+  const double s2 = 0.5 * out.sigma_h_m * out.sigma_h_m;  // DRMS -> per axis
+  a.cov_ned_m2 = Eigen::Vector3d(s2, s2, 9.0).asDiagonal();
+  a.attitude = {att->roll_rad, att->pitch_rad, att->yaw_rad - off};
+  const double rp = geo::deg2rad(0.5);  // the autopilot's roll/pitch (AHRS datasheet class)
+  a.cov_attitude_rad2 = Eigen::Vector3d(rp * rp, rp * rp, std::max(off_sigma, geo::deg2rad(0.5)) * std::max(off_sigma, geo::deg2rad(0.5))).asDiagonal();
+  localize::TerrainFn terrain;
+  if (dem_) terrain = [dem = dem_](const geo::LatLon& p) { return dem->elevation_m(p); };
+  const auto g = localize::localize_pixel(cam, {r.u_px, r.v_px}, a, terrain, cfg_.ground_elevation_m);
+  if (!g.ok) throw std::invalid_argument(g.why);
+  return {{"lat_deg", g.position.lat_deg},
+          {"lon_deg", g.position.lon_deg},
+          {"alt_m", g.position.alt_m},
+          {"sigma_h_m", g.sigma_h_m},
+          {"cov_ne_m2", {{g.cov_ne_m2(0, 0), g.cov_ne_m2(0, 1)}, {g.cov_ne_m2(1, 0), g.cov_ne_m2(1, 1)}}},
+          {"slant_range_m", g.slant_range_m},
+          {"terrain", g.terrain_from_dem ? "dem" : "flat"},
+          {"aircraft_sigma_h_m", out.sigma_h_m},
+          {"camera", r.camera}};
+}
+
 void Service::start_api() {
   if (cfg_.api_port < 0) return;
   api::ApiConfig ac;
@@ -204,6 +247,7 @@ void Service::start_api() {
   ac.token = cfg_.api_token;
   api::ApiHandlers handlers;
   handlers.status = [this] { return status(); };
+  handlers.localize = [this](const api::LocalizeRequest& r) { return localize(r); };
   handlers.hint = [this](const api::HintRequest& r) {
     fc::ReLocalizationHint h;
     h.lat_deg = r.lat_deg;
@@ -370,6 +414,14 @@ void Service::on_imu(const fc::ImuSample& s) {
 
 void Service::on_attitude(const fc::AttitudeSample& s) {
   last_att_ = s;
+  {
+    std::lock_guard lock(att_mutex_);
+    att_now_ = s;
+    if (initialized_) {
+      heading_offset_now_rad_ = pipeline_->heading_offset_rad();
+      heading_offset_sigma_now_rad_ = pipeline_->heading_offset_sigma_rad(s.t_s);
+    }
+  }
   if (initialized_) pipeline_->on_attitude({s.t_s, s.roll_rad, s.pitch_rad, s.yaw_rad});
 }
 

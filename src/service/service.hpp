@@ -27,9 +27,11 @@
 
 namespace orthonav::maps {
 class TiledMap;
+class Dem;
 }
 namespace orthonav::api {
 class HttpApi;
+struct LocalizeRequest;
 }
 
 namespace orthonav::service {
@@ -49,6 +51,7 @@ struct ServiceConfig {
   bool imu_only = false;               // --estimator dr: the same filter on IMU, attitude and baro only
   std::string camera;                  // --camera SRC (camera/frame_source.hpp); "" none
   std::string camera_config;           // --camera-config FILE; "" = the simulator's camera
+  std::string ai_camera_config;        // --ai-camera-config FILE: the gimballed AI camera's intrinsics (S6); "" none
   std::string map;                     // --map: imagery to match against (.mbtiles store or GDAL raster); "" none
   std::string plan;                    // --plan: flight plan whose corridor is preloaded; "" = the store's own
   double preload_buffer_m = 2000.0;    // M4: corridor half-width kept in RAM
@@ -155,6 +158,14 @@ class Service {
   double started_t_s_ = 0.0, last_record_t_s_ = -1e300, last_status_t_s_ = -1e300;
 
   SystemdNotifier sd_;
+  // Object localization (S6) from the HTTP thread: the latest attitude and heading offset (nav
+  // thread writes), the terrain, the AI camera.
+  nlohmann::json localize(const api::LocalizeRequest& r);
+  std::mutex att_mutex_;
+  std::optional<fc::AttitudeSample> att_now_;
+  double heading_offset_now_rad_ = 0.0, heading_offset_sigma_now_rad_ = 0.02;
+  std::shared_ptr<const maps::Dem> dem_;
+  std::optional<dataset::CameraModel> ai_camera_;
   void start_api();
   std::unique_ptr<api::HttpApi> api_;
   std::string api_note_ = "off";

@@ -2,6 +2,7 @@
 // from the input; the handler must never crash and always answer valid JSON or Prometheus text.
 #include <cstddef>
 #include <cstdint>
+#include <stdexcept>
 #include <string>
 
 #include "api/api.hpp"
@@ -26,6 +27,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   ApiHandlers h;
   h.status = [] { return nlohmann::json{{"lifecycle", {{"state", "RUNNING"}}}, {"x", 1.5}}; };
   h.hint = [](const HintRequest& r) { return r.sigma_m > 0; };
+  h.localize = [](const LocalizeRequest& r) -> nlohmann::json {
+    if (r.u_px < 0) throw std::invalid_argument("outside");
+    return {{"lat_deg", r.u_px}, {"zoom", r.zoom}};
+  };
   ApiConfig cfg;
   cfg.token = size % 2 ? "tok" : "";
   const ApiResponse r = handle_request(req, h, cfg);
