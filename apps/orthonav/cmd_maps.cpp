@@ -184,7 +184,13 @@ void add_import(CLI::App* group, Action& action) {
   cmd->callback([&action, in, out, o] {
     action = [in, out, o] {
       maps::MbtilesStore store(*out, maps::MbtilesStore::Mode::kReadWrite);
-      const maps::ImportReport r = maps::import_raster(*in, store, *o);
+      maps::ImportOptions opts = *o;
+      const bool tty = isatty(STDERR_FILENO) != 0;
+      opts.on_progress = [tty](size_t done, size_t total) {
+        std::fprintf(stderr, tty ? "\rimport: %zu/%zu tiles   " : "import: %zu/%zu tiles\n", done, total);
+      };
+      const maps::ImportReport r = maps::import_raster(*in, store, opts);
+      if (tty) std::fprintf(stderr, "\n");
       maps::write_standard_metadata(store, fs::path(*out).stem().string(), "", "imported from " + *in);
       std::printf("imported %zu tiles at zoom %d (%.3f m/px) and %zu overview tiles into %s\n", r.tiles, r.zoom, r.gsd_m,
                   r.overview_tiles, out->c_str());

@@ -63,11 +63,6 @@ class GdalTileProvider final : public TileProvider {
     }
   }
 
-  geo::LatLon to_latlon(int level, const cv::Point2d& px) const override {
-    const double s = std::ldexp(1.0, level);
-    return detail::pixel_to_latlon(gt_, *t_, (px.x + 0.5) * s, (px.y + 0.5) * s);
-  }
-
   std::optional<RawTile> read(const TileKey& key) const override {
     const cv::Rect tile_rect(key.x * kTile, key.y * kTile, kTile, kTile);
     const cv::Rect r = tile_rect & level_extent_px(key.level);

@@ -365,10 +365,6 @@ void WebMercatorGrid::to_pixels(int level, const std::vector<geo::LatLon>& point
   }
 }
 
-geo::LatLon WebMercatorGrid::to_latlon(int level, const cv::Point2d& px) const {
-  return geo::global_px_to_latlon(px.x + 0.5, px.y + 0.5, zoom_of(level));
-}
-
 namespace {
 
 class MbtilesProvider final : public WebMercatorGrid {

@@ -114,7 +114,6 @@ class WebMercatorGrid : public TileProvider {
   double level_gsd_m(int level) const override;
   cv::Rect level_extent_px(int level) const override;
   void to_pixels(int level, const std::vector<geo::LatLon>& points, std::vector<cv::Point2d>& out) const override;
-  geo::LatLon to_latlon(int level, const cv::Point2d& px) const override;
   std::optional<RawTile> read(const TileKey&) const override { return std::nullopt; }
   int zoom_of(int level) const { return zooms_.at(static_cast<size_t>(level)); }
 
@@ -126,6 +125,5 @@ class WebMercatorGrid : public TileProvider {
 
 // The store's tiles as a pyramid for TiledMap (one read-only connection, thread-safe).
 std::shared_ptr<const TileProvider> open_mbtiles_tiles(const std::string& path);
-std::shared_ptr<const TileProvider> open_gdal_tiles(const std::string& path, const std::string& crs_if_missing = "");
 
 }  // namespace orthonav::maps

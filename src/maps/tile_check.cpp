@@ -27,7 +27,33 @@ namespace {
 bool starts_with(const std::vector<uint8_t>& b, std::initializer_list<uint8_t> magic) {
   return b.size() >= magic.size() && std::equal(magic.begin(), magic.end(), b.begin());
 }
+bool is_jpeg(const std::vector<uint8_t>& b) { return starts_with(b, {0xFF, 0xD8, 0xFF}); }
+// The end-of-image marker, allowing for the zero padding some servers append.
+bool jpeg_complete(const std::vector<uint8_t>& b) {
+  size_t end = b.size();
+  while (end > 2 && b[end - 1] == 0) --end;
+  return end >= 4 && b[end - 2] == 0xFF && b[end - 1] == 0xD9;
+}
 }  // namespace
+
+std::optional<DecodedTile> decode_tile(const std::vector<uint8_t>& bytes, int tile_px) {
+  if (bytes.empty() || (is_jpeg(bytes) && !jpeg_complete(bytes))) return std::nullopt;
+  const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<uint8_t*>(bytes.data()));
+  const cv::Mat img = cv::imdecode(buf, cv::IMREAD_UNCHANGED);
+  if (img.empty() || img.depth() != CV_8U || img.cols != tile_px || img.rows != tile_px) return std::nullopt;
+  DecodedTile d;
+  if (img.channels() == 4) {
+    std::vector<cv::Mat> ch;
+    cv::split(img, ch);
+    cv::merge(std::vector<cv::Mat>{ch[0], ch[1], ch[2]}, d.bgr);
+    d.valid = ch[3] > 0;
+  } else {
+    if (img.channels() == 1) cv::cvtColor(img, d.bgr, cv::COLOR_GRAY2BGR);
+    else d.bgr = img;
+    d.valid = cv::Mat(img.size(), CV_8UC1, cv::Scalar(255));
+  }
+  return d;
+}
 
 TileCheck check_tile_bytes(const std::vector<uint8_t>& bytes, int tile_px) {
   TileCheck c;
@@ -35,12 +61,9 @@ TileCheck check_tile_bytes(const std::vector<uint8_t>& bytes, int tile_px) {
     c.detail = "empty body";
     return c;
   }
-  if (starts_with(bytes, {0xFF, 0xD8, 0xFF})) {
+  if (is_jpeg(bytes)) {
     c.format = "jpg";
-    // The end-of-image marker, allowing for padding some servers append.
-    size_t end = bytes.size();
-    while (end > 2 && bytes[end - 1] == 0) --end;
-    if (end < 4 || bytes[end - 2] != 0xFF || bytes[end - 1] != 0xD9) {
+    if (!jpeg_complete(bytes)) {
       c.verdict = TileVerdict::kTruncated;
       c.detail = "JPEG without its end marker (" + std::to_string(bytes.size()) + " bytes)";
       return c;

@@ -2,7 +2,10 @@
 // image of the expected size with real content, not an error page, a blank or a placeholder.
 #pragma once
 
+#include <opencv2/core.hpp>
+
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -30,6 +33,14 @@ struct TileCheck {
 
 // Checks the bytes on their own (everything but kPlaceholder).
 TileCheck check_tile_bytes(const std::vector<uint8_t>& bytes, int tile_px = 256);
+
+// A stored tile decoded: BGR pixels and the imagery mask (a PNG's alpha; all valid otherwise).
+// nullopt when it is not a complete tile_px 8-bit image (a truncated JPEG decodes "successfully"
+// with its bottom grey, so its end marker is checked first).
+struct DecodedTile {
+  cv::Mat bgr, valid;
+};
+std::optional<DecodedTile> decode_tile(const std::vector<uint8_t>& bytes, int tile_px = 256);
 
 // Providers answer areas without imagery with one identical tile; the same content for
 // `threshold` different tiles is a placeholder. Known placeholder hashes can be seeded.

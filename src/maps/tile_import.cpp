@@ -1,5 +1,7 @@
 #include "maps/tile_import.hpp"
 
+#include "maps/tile_check.hpp"
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -102,21 +104,11 @@ size_t build_overviews(MbtilesStore& store, int from_zoom, int min_zoom, const s
           if (!bytes) continue;
           const auto prov = store.provenance(child);
           dates.insert(prov ? prov->capture_date : "unknown");
-          const cv::Mat img = cv::imdecode(cv::Mat(1, static_cast<int>(bytes->size()), CV_8UC1, const_cast<uint8_t*>(bytes->data())),
-                                           cv::IMREAD_UNCHANGED);
-          if (img.empty() || img.cols != n || img.rows != n) continue;
+          const auto img = decode_tile(*bytes, n);
+          if (!img) continue;
           const cv::Rect r(dx * n, dy * n, n, n);
-          if (img.channels() == 4) {
-            std::vector<cv::Mat> ch;
-            cv::split(img, ch);
-            cv::merge(std::vector<cv::Mat>{ch[0], ch[1], ch[2]}, bgr(r));
-            valid(r).setTo(255, ch[3] > 0);
-          } else {
-            cv::Mat c3 = img;
-            if (img.channels() == 1) cv::cvtColor(img, c3, cv::COLOR_GRAY2BGR);
-            c3.copyTo(bgr(r));
-            valid(r).setTo(255);
-          }
+          img->bgr.copyTo(bgr(r));
+          img->valid.copyTo(valid(r));
         }
       cv::Mat small, small_valid;
       cv::resize(bgr, small, cv::Size(n, n), 0, 0, cv::INTER_AREA);

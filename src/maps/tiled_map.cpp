@@ -8,9 +8,15 @@
 #include <cmath>
 
 #include "maps/mbtiles.hpp"
+#include "maps/tile_check.hpp"
 #include "maps/window_cut.hpp"
 
 namespace orthonav::maps {
+
+namespace {
+// Tile index of a pixel coordinate, also left of / above the grid's origin.
+int tile_index(double px, int tile_px) { return static_cast<int>(std::floor(px / tile_px)); }
+}  // namespace
 
 TiledMap::TiledMap(std::shared_ptr<const TileProvider> provider, TiledMapOptions options)
     : provider_(std::move(provider)), options_(options) {
@@ -38,37 +44,19 @@ TiledMap::DecodedPtr TiledMap::decode(const RawTile& raw, const TileKey& key) co
     d->valid = raw.valid.empty() ? cv::Mat(raw.bgr.size(), CV_8UC1, cv::Scalar(255)) : raw.valid;
     return d;
   }
-  // A truncated JPEG decodes "successfully" with its bottom grey: refuse it by its end marker.
-  const auto& e = raw.encoded;
-  size_t end = e.size();
-  while (end > 2 && e[end - 1] == 0) --end;
-  const bool truncated_jpeg = e.size() > 3 && e[0] == 0xFF && e[1] == 0xD8 && (e[end - 2] != 0xFF || e[end - 1] != 0xD9);
-  const cv::Mat buf(1, static_cast<int>(e.size()), CV_8UC1, const_cast<uint8_t*>(e.data()));
-  const cv::Mat img = truncated_jpeg ? cv::Mat() : cv::imdecode(buf, cv::IMREAD_UNCHANGED);
   const int n = provider_->tile_px();
-  {
-    std::lock_guard lock(mutex_);
-    ++counters_.decodes;
-  }
-  if (img.empty() || img.depth() != CV_8U || img.cols != n || img.rows != n) {
-    std::lock_guard lock(mutex_);
+  auto img = decode_tile(raw.encoded, n);
+  std::lock_guard lock(mutex_);
+  ++counters_.decodes;
+  if (!img) {
     if (counters_.decode_errors++ % 1000 < 5)
       spdlog::warn("map tile {}/{}/{} does not decode to a {} px 8-bit image: served as no imagery ({} so far; `orthonav maps "
                    "verify` lists them)",
                    key.level, key.x, key.y, n, counters_.decode_errors);
     return d;
   }
-  // PNG tiles with an alpha channel carry the imagery mask (partial tiles at a survey's edge).
-  if (img.channels() == 4) {
-    std::vector<cv::Mat> ch;
-    cv::split(img, ch);
-    cv::merge(std::vector<cv::Mat>{ch[0], ch[1], ch[2]}, d->bgr);
-    d->valid = ch[3] > 0;
-  } else {
-    if (img.channels() == 1) cv::cvtColor(img, d->bgr, cv::COLOR_GRAY2BGR);
-    else d->bgr = img;
-    d->valid = cv::Mat(img.size(), CV_8UC1, cv::Scalar(255));
-  }
+  d->bgr = std::move(img->bgr);
+  d->valid = std::move(img->valid);
   return d;
 }
 
@@ -151,8 +139,7 @@ bool TiledMap::has_imagery_at(const geo::LatLon& p) const {
   const cv::Point c(static_cast<int>(std::lround(px[0].x)), static_cast<int>(std::lround(px[0].y)));
   if (!provider_->level_extent_px(0).contains(c)) return false;
   const int n = provider_->tile_px();
-  const auto floor_div = [](int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); };
-  const TileKey key{0, floor_div(c.x, n), floor_div(c.y, n)};
+  const TileKey key{0, tile_index(c.x, n), tile_index(c.y, n)};
   const DecodedPtr t = tile(key);
   if (!t || t->bgr.empty()) return false;
   return t->valid.at<uint8_t>(c.y - key.y * n, c.x - key.x * n) != 0;
@@ -160,10 +147,9 @@ bool TiledMap::has_imagery_at(const geo::LatLon& p) const {
 
 std::pair<cv::Mat, cv::Mat> TiledMap::mosaic(int level, const cv::Rect& r) const {
   const int n = provider_->tile_px();
-  const auto floor_div = [](int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); };
   std::pair<cv::Mat, cv::Mat> s{cv::Mat::zeros(r.size(), CV_8UC3), cv::Mat::zeros(r.size(), CV_8UC1)};
-  for (int ty = floor_div(r.y, n); ty * n < r.y + r.height; ++ty)
-    for (int tx = floor_div(r.x, n); tx * n < r.x + r.width; ++tx) {
+  for (int ty = tile_index(r.y, n); ty * n < r.y + r.height; ++ty)
+    for (int tx = tile_index(r.x, n); tx * n < r.x + r.width; ++tx) {
       const DecodedPtr t = tile({level, tx, ty});
       if (!t || t->bgr.empty()) continue;
       const cv::Rect tile_rect(tx * n, ty * n, n, n);
@@ -208,7 +194,6 @@ std::vector<TileKey> tiles_near_polyline(const TileProvider& provider, int level
   const double gsd = provider.level_gsd_m(level);
   const double half_diag_m = n * gsd * std::sqrt(0.5);
   const cv::Rect extent = provider.level_extent_px(level);
-  const auto floor_div = [](double a, int b) { return static_cast<int>(std::floor(a / b)); };
   std::set<TileKey> keys;
   // Work in the level's pixel grid, locally metric: distances in pixels times the local gsd.
   std::vector<cv::Point2d> px;
@@ -218,10 +203,10 @@ std::vector<TileKey> tiles_near_polyline(const TileProvider& provider, int level
     const cv::Point2d a = px[i];
     const cv::Point2d b = i + 1 < px.size() ? px[i + 1] : px[i];
     if (!std::isfinite(a.x) || !std::isfinite(b.x) || !std::isfinite(a.y) || !std::isfinite(b.y)) continue;
-    const int x0 = std::max(floor_div(std::min(a.x, b.x) - r_px, n), floor_div(extent.x, n));
-    const int x1 = std::min(floor_div(std::max(a.x, b.x) + r_px, n), floor_div(extent.br().x - 1, n));
-    const int y0 = std::max(floor_div(std::min(a.y, b.y) - r_px, n), floor_div(extent.y, n));
-    const int y1 = std::min(floor_div(std::max(a.y, b.y) + r_px, n), floor_div(extent.br().y - 1, n));
+    const int x0 = std::max(tile_index(std::min(a.x, b.x) - r_px, n), tile_index(extent.x, n));
+    const int x1 = std::min(tile_index(std::max(a.x, b.x) + r_px, n), tile_index(extent.br().x - 1, n));
+    const int y0 = std::max(tile_index(std::min(a.y, b.y) - r_px, n), tile_index(extent.y, n));
+    const int y1 = std::min(tile_index(std::max(a.y, b.y) + r_px, n), tile_index(extent.br().y - 1, n));
     const cv::Point2d ab = b - a;
     const double len2 = ab.dot(ab);
     for (int ty = y0; ty <= y1; ++ty)

@@ -55,7 +55,6 @@ class TileProvider {
   virtual cv::Rect level_extent_px(int level) const = 0;
   // Pixel coordinates of lat/lon points at a level; NaN where the point has none.
   virtual void to_pixels(int level, const std::vector<geo::LatLon>& points, std::vector<cv::Point2d>& out) const = 0;
-  virtual geo::LatLon to_latlon(int level, const cv::Point2d& px) const = 0;
   // Reads one tile (disk I/O); nullopt where the store has none. Throws MapError on a read error.
   virtual std::optional<RawTile> read(const TileKey& key) const = 0;
 };
@@ -140,5 +139,9 @@ std::vector<TileKey> tiles_near_polyline(const TileProvider& provider, int level
 // Opens a map for the matcher: an MBTiles store (`.mbtiles`) or any GDAL raster, both tiled with
 // bounded memory. Throws MapError with the path and what to fix.
 std::shared_ptr<TiledMap> open_tiled_map(const std::string& path, const TiledMapOptions& options = {});
+
+// Any GDAL raster as a pyramid of 256 px blocks (maps/gdal_tiles.cpp); the MBTiles store's is in
+// maps/mbtiles.hpp.
+std::shared_ptr<const TileProvider> open_gdal_tiles(const std::string& path, const std::string& crs_if_missing = "");
 
 }  // namespace orthonav::maps

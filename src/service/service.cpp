@@ -329,7 +329,7 @@ void Service::stop() {
   inbox_cv_.notify_all();
   if (nav_thread_.joinable()) nav_thread_.join();
   {
-    std::lock_guard lock(state_mutex_);
+    std::lock_guard lock(state_mutex_);  // the writer is now waiting or sees running_ false: no lost wake-up
   }
   state_cv_.notify_all();
   if (state_writer_.joinable()) state_writer_.join();
@@ -678,6 +678,12 @@ void Service::save_state_if_due(double now, const estimation::eskf::GpsOutputSna
   st.heading_offset_rad = pipeline_->heading_offset_rad();
   st.heading_offset_sigma_rad = pipeline_->heading_offset_sigma_rad(now);
   st.source = out.source;
+  const auto& attempts = pipeline_->match_attempts();
+  for (auto it = attempts.rbegin(); it != attempts.rend(); ++it)
+    if (it->fused) {
+      st.since_last_fix_s = now - it->t_frame_s;
+      break;
+    }
   {
     std::lock_guard lock(state_mutex_);
     state_to_write_ = st;
