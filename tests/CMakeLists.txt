@@ -10,7 +10,7 @@ foreach(src ${test_sources})
   add_executable(${name} ${src})
   add_dependencies(${name} orthonav)  # CLI tests run the real executable
   target_link_libraries(${name} PRIVATE orthonav_autopilot_sim orthonav_camera orthonav_service orthonav_fc orthonav_link orthonav_mavlink orthonav_vision orthonav_pipeline orthonav_replay orthonav_sim orthonav_score orthonav_dataset
-    orthonav_estimation orthonav_api orthonav_localize orthonav_tilefetch orthonav_maps orthonav_geo GDAL::GDAL SQLite::SQLite3 PkgConfig::HTTPLIB nlohmann_json::nlohmann_json GTest::gtest_main orthonav_warnings)
+    orthonav_estimation orthonav_api orthonav_localize orthonav_config orthonav_tilefetch orthonav_maps orthonav_geo GDAL::GDAL SQLite::SQLite3 PkgConfig::HTTPLIB nlohmann_json::nlohmann_json GTest::gtest_main orthonav_warnings)
   target_compile_definitions(${name} PRIVATE
     ORTHONAV_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
     ORTHONAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -153,6 +153,35 @@ TEST(CliRun, RefusesBadOptionsWithActionableMessages) {
   EXPECT_NE(r.err.find("cannot create tlog"), std::string::npos) << r.err;
 }
 
+TEST(CliRun, TakesItsOptionsFromAConfigFile) {
+  // The packaged, annotated example parses; the command line's --fc wins over its serial port.
+  const std::string example = std::string(ORTHONAV_SOURCE_DIR) + "/packaging/orthonav.yaml";
+  CliResult r = run_cli("run --config " + example + " --fc bogus://x");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find("tcp://HOST:PORT"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("orthonav.yaml:"), std::string::npos) << "no complaint about the file: " << r.err;
+
+  const fs::path cfg = fs::temp_directory_path() / ("orthonav_cli_cfg_" + std::to_string(::getpid()) + ".yaml");
+  std::ofstream(cfg) << "# a short flight with nobody listening\nfc: tcp://127.0.0.1:9\nduration-s: 1\nstatus-every-s: 0\n";
+  r = run_cli("run --config " + cfg.string());
+  EXPECT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(lines(r.out).size(), 1u) << "the final status line";
+  EXPECT_NE(r.err.find("3 options applied"), std::string::npos) << r.err;
+  r = run_cli("run --config " + cfg.string() + " --duration-s 0.5");
+  EXPECT_NE(r.err.find("2 options applied, 1 given on the command line instead"), std::string::npos) << r.err;
+
+  std::ofstream(cfg) << "fc: tcp://127.0.0.1:9\ngps-rate-hz: 4\n";
+  r = run_cli("run --config " + cfg.string());
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find(cfg.string() + ":2:14: 'gps-rate-hz': "), std::string::npos) << r.err;
+
+  std::ofstream(cfg) << "camera: v4l2:/dev/video0\n";
+  r = run_cli("run --config " + cfg.string());
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find("no autopilot connection"), std::string::npos) << r.err;
+  fs::remove(cfg);
+}
+
 TEST(CliRun, RunsWithoutAnAutopilotAndStopsCleanlyAfterItsDuration) {
   // Nobody listens on this port: the link keeps retrying, nothing crashes, the status says so.
   const CliResult r = run_cli("run --fc tcp://127.0.0.1:9 --duration-s 1.5 --status-every-s 0");

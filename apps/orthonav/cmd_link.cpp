@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "config/config_file.hpp"
 #include "fc/clock.hpp"
 #include "link/connection.hpp"
 #include "link/link.hpp"
@@ -214,8 +215,7 @@ void add_run(CLI::App& app, Action& action) {
        gps_id = std::make_shared<int>(0), link_id = std::make_shared<int>(0), rt = std::make_shared<int>(10);
   cmd->add_option("--fc", cfg->fc_connection,
                   "autopilot connection: serial:/dev/ttyTHS1:921600, udp://0.0.0.0:14550 (listen), "
-                  "udpout://HOST:PORT, tcp://127.0.0.1:5760 (SITL)")
-      ->required();
+                  "udpout://HOST:PORT, tcp://127.0.0.1:5760 (SITL); required, here or in --config");
   cmd->add_option("--init", *init, "start position LAT,LON,ALT_MSL when the autopilot has no GPS fix");
   cmd->add_option("--init-sigma-m", cfg->init_sigma_m, "1-sigma horizontal accuracy of --init")
       ->default_val(10.0)->check(CLI::Range(1.0, 5000.0));
@@ -282,8 +282,17 @@ void add_run(CLI::App& app, Action& action) {
       ->default_val(0.0)->check(CLI::Range(0.0, 1e7));
   cmd->add_option("--realtime-priority", *rt, "SCHED_FIFO priority for the GPS_INPUT timer (0: normal scheduling)")
       ->default_val(10)->check(CLI::Range(0, 99));
-  cmd->callback([&action, cfg, init, key_hex, passphrase, no_streams, sysid, compid, ap_sysid, gps_id, link_id, rt, estimator] {
+  auto config_file = std::make_shared<std::string>();
+  cmd->add_option("--config", *config_file,
+                  "YAML file with any of these options as 'name: value' (e.g. /etc/orthonav/orthonav.yaml; "
+                  "the command line wins); mistakes are reported as FILE:LINE:COLUMN");
+  cmd->callback([&action, cmd, cfg, init, key_hex, passphrase, no_streams, sysid, compid, ap_sysid, gps_id, link_id, rt,
+                 estimator, config_file] {
     action = [=] {
+      std::optional<config::AppliedConfig> applied;
+      if (!config_file->empty()) applied = config::apply_config_file(*cmd, *config_file, {"config", "help"});
+      if (cfg->fc_connection.empty())
+        throw std::invalid_argument("no autopilot connection: give --fc (e.g. serial:/dev/ttyTHS1:921600) or 'fc:' in --config");
       service::ServiceConfig c = *cfg;
       c.imu_only = *estimator == "dr";
       if (!init->empty()) c.init = parse_init(*init);
@@ -298,6 +307,11 @@ void add_run(CLI::App& app, Action& action) {
       link::parse_connection(c.fc_connection);  // fail before anything starts, with the accepted forms
       install_signal_handlers();
       use_nonblocking_stderr_logging();
+      if (applied)
+        spdlog::info("config {}: {} options applied{}", *config_file, applied->applied.size(),
+                     applied->overridden.empty()
+                         ? std::string()
+                         : fmt::format(", {} given on the command line instead", applied->overridden.size()));
       const int rc = service::run_service(c, g_stop);
       spdlog::shutdown();
       return rc;
