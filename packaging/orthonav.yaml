@@ -31,7 +31,7 @@ ground-elevation-m: 0
 state-file: /var/lib/orthonav/state.json   # restart recovery (saved once a second)
 state-max-age-s: 600
 failsafe-after-s: 10                        # no valid estimate this long: GPS_INPUT withheld
-# thermal-zone-dir: /sys/class/thermal      # temperatures for the thermal policy (S4)
+thermal-source: sysfs:/sys/class/thermal   # S4 policy; on a Jetson also tegrastats (or none)
 
 # --- local HTTP API (/status, /metrics, /hint, /localize, /openapi.json)
 api-bind: 127.0.0.1                         # another address needs api-token

@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -15,6 +16,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -49,7 +51,9 @@ Flight fly(const std::string& name, int port, const std::string& sim_args, const
       << " --ground-elevation-m 1650 --listen tcp://127.0.0.1:" << port << " --out " << d << "/sim " << sim_args
       << " > sim.out 2> sim.err & SIM=$!; sleep 0.3; " << kCli << " run --fc tcp://127.0.0.1:" << port
       << " --camera render:" << kMap << ",season=1.0,seed=5 --map " << kMap << " --ground-elevation-m 1650"
-      << " --status-every-s 0 --duration-s " << seconds + 8 << " " << run_args << " > run.out 2> run.err; wait $SIM)";
+      << " --status-every-s 0 --duration-s " << seconds + 8 << " " << run_args
+      << (run_args.find("--thermal-source") == std::string::npos ? " --thermal-source none" : "")  // not this machine's
+      << " > run.out 2> run.err; wait $SIM)";
   const int rc = std::system(cmd.str().c_str());
   EXPECT_EQ(rc, 0) << "closed-loop flight '" << name << "' failed; logs in " << d;
   std::ifstream s(f.dir / "sim" / "score.json");
@@ -127,10 +131,46 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
 
 // The same kind of flight, but the autopilot steers on the GPS_INPUT it gets: estimation errors move
 // the aircraft. A triangle with turns sharper than 120 degrees, flown all the way round.
+// It also gets hot: a temperature trace is written into a fake sysfs thermal folder during the
+// flight, through every level of the S4 table, 20 s of it over 80 C (no map matching).
 TEST(ClosedLoop, NavigatingOnGpsInputCompletesItsRoute) {
+  const fs::path sysfs = fs::temp_directory_path() / ("orthonav_closed_loop_thermal_" + std::to_string(::getpid()));
+  fs::remove_all(sysfs);
+  fs::create_directories(sysfs / "thermal_zone0");
+  std::ofstream(sysfs / "thermal_zone0" / "type") << "cpu-thermal\n";
+  auto set_temp = [&](int milli_c) {  // write-rename: the reader never sees half a number
+    std::ofstream(sysfs / "temp.tmp") << milli_c << "\n";
+    fs::rename(sysfs / "temp.tmp", sysfs / "thermal_zone0" / "temp");
+  };
+  set_temp(55000);
+  std::atomic<bool> done{false};
+  std::thread trace([&] {
+    const std::vector<std::pair<double, int>> steps = {{30, 72000}, {40, 77000}, {50, 83000}, {70, 74000}, {80, 62000}};
+    const auto t0 = std::chrono::steady_clock::now();
+    for (const auto& [t, c] : steps) {
+      while (!done && std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(t))
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      if (done) return;
+      set_temp(c);
+    }
+  });
   const Flight f = fly("navigate", port_for(1), "--route " + kTriangle + " --seed 6 --blank 60:70 --navigate-on-gps-input",
-                       "", 130.0);
+                       "--thermal-source sysfs:" + sysfs.string(), 130.0);
+  done = true;
+  trace.join();
+  fs::remove_all(sysfs);
   print("navigate", f);
+  ASSERT_TRUE(f.status.contains("thermal"));
+  std::vector<std::string> levels;
+  std::printf("[closed loop navigate] thermal:\n| t (s) | from | to | temp (C) |\n|---|---|---|---|\n");
+  for (const auto& t : f.status["thermal"]["transitions"]) {
+    std::printf("| %.1f | %s | %s | %.1f |\n", t["t_s"].get<double>(), t["from"].get<std::string>().c_str(),
+                t["to"].get<std::string>().c_str(), t["temp_c"].get<double>());
+    levels.push_back(t["to"]);
+  }
+  EXPECT_EQ(levels, (std::vector<std::string>{"warm", "hot", "critical", "warm", "normal"}));
+  EXPECT_GE(f.status["estimator"]["nav"]["thermal_skipped"].get<int>(), 30) << "about 20 s at 3 fps not matched";
+  EXPECT_GE(f.score["statustexts"].get<int>(), 5);
   ASSERT_TRUE(f.score.contains("route"));
   const auto& route = f.score["route"];
   EXPECT_EQ(route["items_reached"], route["items"]);  // every waypoint reached
@@ -237,7 +277,7 @@ TEST(ClosedLoop, KilledWithSigkillTheRestartedServiceResumesWithin5s) {
   const std::string d = dir.string();
   const int port = port_for(4) + 2;
   const std::string run = kCli + " run --fc tcp://127.0.0.1:" + std::to_string(port) + " --camera render:" + kMap +
-                          ",season=1.0,seed=5 --map " + kMap + " --ground-elevation-m 1650 --status-every-s 0 --state-file " + d +
+                          ",season=1.0,seed=5 --map " + kMap + " --ground-elevation-m 1650 --status-every-s 0 --thermal-source none --state-file " + d +
                           "/state.json";
   std::ostringstream cmd;
   cmd << "cd " << d << " && (" << kCli << " autopilot-sim --map " << kMap << " --duration-s 100 --ground-elevation-m 1650"
@@ -304,7 +344,7 @@ TEST(ClosedLoop, StartedLateAfterTheJamStartsFromTheAutopilotsDeadReckoning) {
       // The simulated flight starts with its first client: a listener that sends nothing, for 14 s.
       << "timeout 14 " << kCli << " mavlink dump tcp://127.0.0.1:" << port << " > /dev/null 2>&1; sleep 1; "
       << kCli << " run --fc tcp://127.0.0.1:" << port << " --camera render:"
-      << kMap << ",season=1.0,seed=5 --map " << kMap << " --ground-elevation-m 1650 --status-every-s 0 --duration-s 40"
+      << kMap << ",season=1.0,seed=5 --map " << kMap << " --ground-elevation-m 1650 --status-every-s 0 --thermal-source none --duration-s 40"
       << " > run.out 2> run.err; wait $SIM)";
   EXPECT_EQ(std::system(cmd.str().c_str()), 0) << "logs in " << d;
   const auto rows = read_gps_input(dir / "sim" / "gps_input.csv");

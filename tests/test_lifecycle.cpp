@@ -243,3 +243,17 @@ TEST(StateFile, RefusesStaleCorruptForeignAndImpossibleFiles) {
 TEST(StateFile, UnwritableFolderIsAClearError) {
   EXPECT_THROW(save_state("/proc/orthonav-no-such-dir/state.json", sample_state(unix_now_s())), std::runtime_error);
 }
+
+TEST(Lifecycle, ThermalCriticalIsADegradationNotAFailsafe) {
+  Lifecycle life(LifeConfig{10.0, 3.0, 0.0});
+  life.update(good(0.0));
+  auto hot = good(1.0);
+  hot.thermal_critical = true;
+  const auto t = life.update(hot);
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->to, LifeState::kDegraded);
+  EXPECT_EQ(t->reason, "thermal: over 80 C, VO + IMU only");
+  EXPECT_TRUE(life.gps_allowed()) << "VO + IMU still feed the autopilot, at LOW confidence";
+  ASSERT_TRUE(life.update(good(2.0)));
+  EXPECT_EQ(life.state(), LifeState::kRunning);
+}

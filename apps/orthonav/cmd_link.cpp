@@ -247,6 +247,10 @@ void add_run(CLI::App& app, Action& action) {
   cmd->add_option("--ai-camera-config", cfg->ai_camera_config,
                   "the gimballed AI camera's intrinsics (camera YAML) for POST /localize with camera \"ai\"")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--thermal-source", cfg->thermal_source,
+                  "temperatures for the thermal policy (S4), read once a second: sysfs[:DIR], tegrastats[:COMMAND] "
+                  "(Jetson: 'tegrastats --interval 1000'), none")
+      ->default_val("sysfs:/sys/class/thermal");
   cmd->add_option("--debug-hang-nav-after-s", cfg->debug_hang_nav_after_s,
                   "fault injection: the navigation thread stops working after this long (to check a systemd watchdog "
                   "restarts the service); never in flight")

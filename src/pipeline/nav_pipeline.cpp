@@ -123,6 +123,11 @@ void NavPipeline::on_frame(const estimation::FrameInput& frame) {
   if (map_) maybe_match(frame, vo_lost);
 }
 
+void NavPipeline::set_thermal(vision::ThermalLevel level) {
+  thermal_ = level;
+  filter_.set_matching_throttled(level == vision::ThermalLevel::kCritical);
+}
+
 void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost) {
   if (!attitude_ || !altitude_) return;
   const auto drift = filter_.drift();
@@ -131,7 +136,12 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
   in.horiz_sigma_m = drift.sigma_h_m;
   in.vo_lost = vo_lost;
   in.relocalizing = reloc_.searching();
-  if (!keyframes_.decide(in).match) return;
+  in.thermal = thermal_;
+  const auto decision = keyframes_.decide(in);
+  if (!decision.match) {
+    if (thermal_ == vision::ThermalLevel::kCritical) ++stats_.thermal_skipped;
+    return;
+  }
   ++stats_.keyframes;
 
   const auto prediction = filter_.estimate_at(frame.t_s);

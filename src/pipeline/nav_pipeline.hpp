@@ -85,6 +85,7 @@ struct PipelineStats {
   long voted_fixes = 0;  // fixes from agreeing weak peaks (included in fixes_fused/rejected)
   long dem_misses = 0;  // frames where the DEM had no height under the prediction
   long matches_dropped = 0;  // async: pushed out of the worker's queue by newer keyframes
+  long thermal_skipped = 0;  // frames not matched because of the thermal policy (critical)
   double vo_ms_total = 0.0, vo_ms_max = 0.0;
   double match_ms_total = 0.0, match_ms_max = 0.0;
 };
@@ -149,6 +150,11 @@ class NavPipeline final : public estimation::Estimator {
   // on_frame does this too; the live service also calls it between frames so fixes land early.
   void poll(double t_s);
 
+  // Thermal policy (S4): warm and hot match fewer keyframes; critical matches none (VO + IMU only)
+  // and caps the reported confidence at LOW.
+  void set_thermal(vision::ThermalLevel level);
+  vision::ThermalLevel thermal() const { return thermal_; }
+
   // Thread-safe: what GPS_INPUT says at t_s (the filter's output predictor).
   estimation::eskf::GpsOutputSnapshot gps_output(double t_s) const { return filter_.gps_output(t_s); }
   // L5 sat_match: 0 inactive (no map), 1 matching, 2 failed (re-localization search under way).
@@ -198,6 +204,7 @@ class NavPipeline final : public estimation::Estimator {
   vision::VisualOdometry vo_;
   vision::CpuSatelliteMatcher matcher_;
   vision::KeyframePolicy keyframes_;
+  vision::ThermalLevel thermal_ = vision::ThermalLevel::kNormal;
   vision::Relocalizer reloc_;
   estimation::HeadingOffsetEstimator heading_;
   std::optional<estimation::AttitudeInput> attitude_;

@@ -57,6 +57,7 @@ std::optional<LifeTransition> Lifecycle::update(const LifeInputs& in) {
   } else {
     std::string degraded;
     if (in.camera_expected && !in.camera_ok) degraded = "camera lost: IMU only";
+    else if (in.thermal_critical) degraded = "thermal: over 80 C, VO + IMU only";
     else if (in.relocalizing) degraded = "re-localizing";
     else if (in.sigma_h_m > in.drift_budget_m) degraded = "drift budget exceeded";
     if (degraded.empty()) soft_since_s_ = -1.0;

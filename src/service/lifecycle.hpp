@@ -22,6 +22,7 @@ struct LifeInputs {
   bool camera_expected = false;   // a camera is configured
   bool camera_ok = true;
   bool relocalizing = false;      // lost: searching the map around the prediction
+  bool thermal_critical = false;  // S4: over 80 C, no map matching
   double sigma_h_m = 0.0;
   double drift_budget_m = 100.0;
 };

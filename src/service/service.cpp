@@ -100,6 +100,8 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
     map_ = open_mission_map(cfg_);
   }
   pipeline_ = std::make_unique<pipeline::NavPipeline>(pc, map_);
+  if (cfg_.thermal_source != "none")
+    thermal_monitor_ = std::make_unique<ThermalMonitor>(cfg_.thermal_source, [this](const ThermalReading& r) { push(r); });
   if (!cfg_.record_dir.empty())
     recorder_ = std::make_unique<Recorder>(cfg_.record_dir, camera_cfg_.model, cfg_.map, cfg_.dem, cfg_.ground_elevation_m);
 
@@ -314,6 +316,7 @@ void Service::start() {
   }
   fc_->start();
   if (capture_) capture_->start();
+  if (thermal_monitor_) thermal_monitor_->start();
   // Map preloaded, link and camera opened, threads running: systemd may consider us started.
   sd_.ready();
   if (sd_.active())
@@ -324,6 +327,7 @@ void Service::start() {
 void Service::stop() {
   if (!running_.exchange(false)) return;
   sd_.stopping();
+  if (thermal_monitor_) thermal_monitor_->stop();
   if (capture_) capture_->stop();
   if (fc_) fc_->stop();
   inbox_cv_.notify_all();
@@ -386,8 +390,41 @@ void Service::handle(const Input& in) {
         else if constexpr (std::is_same_v<T, fc::AutopilotFix>) on_fix(v);
         else if constexpr (std::is_same_v<T, fc::ReLocalizationHint>) on_hint(v);
         else if constexpr (std::is_same_v<T, fc::EkfStatusSample>) ekf_status_ = v;
+        else if constexpr (std::is_same_v<T, ThermalReading>) on_thermal(v, now_s());
       },
       in);
+}
+
+void Service::on_thermal(const ThermalReading& r, double now) {
+  const auto hottest = r.hottest();
+  const auto t = thermal_.update(now, hottest ? std::optional<double>(hottest->temp_c) : std::nullopt);
+  if (t) {
+    pipeline_->set_thermal(t->to);
+    const bool hotter = t->to > t->from;
+    static constexpr const char* kWhat[] = {"full pipeline", "matching every 5-10 frames", "matching every 10-15 frames",
+                                            "VO + IMU only, confidence LOW"};
+    const std::string text = fmt::format("orthonav: thermal {} ({:.0f} C {}): {}", to_string(t->to), t->temp_c,
+                                         hottest ? hottest->name : "?", kWhat[static_cast<int>(t->to)]);
+    if (hotter) spdlog::warn("service: {}", text);
+    else spdlog::info("service: {}", text);
+    fc_->post_statustext(t->to == ThermalLevel::kCritical ? MAV_SEVERITY_CRITICAL
+                         : hotter                        ? MAV_SEVERITY_WARNING
+                                                         : MAV_SEVERITY_INFO,
+                         text);
+  }
+  std::lock_guard lock(status_mutex_);
+  if (t) {
+    thermal_transitions_.push_back({{"t_s", now - started_t_s_}, {"from", to_string(t->from)}, {"to", to_string(t->to)},
+                                    {"temp_c", t->temp_c}});
+    if (thermal_transitions_.size() > 64) thermal_transitions_.erase(thermal_transitions_.begin());
+  }
+  nlohmann::json zones = nlohmann::json::object();
+  for (const auto& z : r.zones) zones[z.name] = z.temp_c;
+  thermal_status_ = {{"level", to_string(thermal_.level())},
+                     {"hottest_c", hottest ? nlohmann::json(hottest->temp_c) : nlohmann::json()},
+                     {"zones", zones},
+                     {"rejected_zones", r.rejected},
+                     {"transitions", thermal_transitions_}};
 }
 
 void Service::on_imu(const fc::ImuSample& s) {
@@ -637,6 +674,7 @@ void Service::update_lifecycle(double now, const estimation::eskf::GpsOutputSnap
   in.camera_ok = !camera_lost_said_;
   in.relocalizing = initialized_ && pipeline_->sat_match_state() == 2;
   in.sigma_h_m = out.sigma_h_m;
+  in.thermal_critical = thermal_.level() == ThermalLevel::kCritical;
   const auto t = life_.update(in);
   gps_allowed_.store(life_.gps_allowed(), std::memory_order_release);
   if (t) {
@@ -764,6 +802,7 @@ void Service::after_step(double now) {
                         {"keyframes", st.keyframes},
                         {"matches_tried", st.matches_tried},
                         {"matches_dropped", st.matches_dropped},
+                        {"thermal_skipped", st.thermal_skipped},
                         {"fixes_fused", st.fixes_fused},
                         {"fixes_rejected", st.fixes_rejected},
                         {"relocalization_requests", st.relocalization_requests},
@@ -795,6 +834,11 @@ nlohmann::json Service::status() const {
     j["lifecycle"] = life_status_;
   }
   j["api"] = api_note_;
+  if (thermal_monitor_) {
+    std::lock_guard lock(status_mutex_);
+    j["thermal"] = thermal_status_;
+    j["thermal"]["source"] = thermal_monitor_->source();
+  }
   if (!cfg_.state_file.empty())
     j["state_file"] = {{"path", cfg_.state_file}, {"at_start", state_note_}, {"writes", state_writes_.load()},
                        {"write_errors", state_write_errors_.load()}};

@@ -24,6 +24,7 @@
 #include "service/lifecycle.hpp"
 #include "service/state_file.hpp"
 #include "service/systemd_notify.hpp"
+#include "service/thermal.hpp"
 
 namespace orthonav::maps {
 class TiledMap;
@@ -70,6 +71,7 @@ struct ServiceConfig {
   std::string api_bind = "127.0.0.1";  // S5: the local HTTP API; another address needs api_token
   int api_port = 8000;                 // -1: no API; 0: any free port
   std::string api_token;
+  std::string thermal_source = "sysfs:/sys/class/thermal";  // S4: sysfs[:DIR], tegrastats[:CMD] or none
 };
 
 class Recorder;
@@ -85,7 +87,7 @@ class Service {
 
  private:
   using Input = std::variant<fc::ImuSample, fc::AttitudeSample, fc::AltitudeSample, fc::BaroSample, fc::AutopilotFix,
-                             fc::ReLocalizationHint, fc::EkfStatusSample>;
+                             fc::ReLocalizationHint, fc::EkfStatusSample, ThermalReading>;
   void push(Input in);           // link reader thread
   void nav_loop();               // the navigation thread: owns pipeline_
   void handle(const Input& in);  // nav thread
@@ -95,6 +97,7 @@ class Service {
   void on_baro(const fc::BaroSample& s);
   void on_fix(const fc::AutopilotFix& f);
   void on_hint(const fc::ReLocalizationHint& h);
+  void on_thermal(const ThermalReading& r, double now);
   void try_frame(double now);
   void after_step(double now);
   // A start position waits for the IMU: a filter started before its first sample would publish an
@@ -158,6 +161,11 @@ class Service {
   double started_t_s_ = 0.0, last_record_t_s_ = -1e300, last_status_t_s_ = -1e300;
 
   SystemdNotifier sd_;
+  // Thermal policy (S4): readings from the monitor thread, the policy on the nav thread.
+  std::unique_ptr<ThermalMonitor> thermal_monitor_;
+  ThermalPolicy thermal_;
+  nlohmann::json thermal_status_ = nlohmann::json::object();  // under status_mutex_
+  nlohmann::json thermal_transitions_ = nlohmann::json::array();
   // Object localization (S6) from the HTTP thread: the latest attitude and heading offset (nav
   // thread writes), the terrain, the AI camera.
   nlohmann::json localize(const api::LocalizeRequest& r);
