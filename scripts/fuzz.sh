@@ -22,8 +22,10 @@ if ! echo 'extern "C" int LLVMFuzzerTestOneInput(const unsigned char*, unsigned 
   exit 77
 fi
 
-TYPED=HEARTBEAT,SYS_STATUS,SYSTEM_TIME,TIMESYNC,ATTITUDE,HIGHRES_IMU,RAW_IMU,SCALED_IMU,SCALED_IMU2,SCALED_IMU3,SCALED_PRESSURE,VFR_HUD,GLOBAL_POSITION_INT,GPS_RAW_INT,GPS_INPUT,NAMED_VALUE_FLOAT,STATUSTEXT,COMMAND_LONG,COMMAND_ACK,REQUEST_DATA_STREAM,PARAM_SET,PARAM_VALUE,EKF_STATUS_REPORT
-ENUMS=MAV_CMD,MAV_RESULT,MAV_SEVERITY,MAV_TYPE,MAV_AUTOPILOT,MAV_STATE,MAV_COMPONENT,MAV_DATA_STREAM,GPS_FIX_TYPE,GPS_INPUT_IGNORE_FLAGS,MAV_PARAM_TYPE,MAV_MODE_FLAG
+# The same typed messages and enums as the build (src/mavlink/CMakeLists.txt), read from there.
+cmake_list() { python3 -c "import re,sys; s=open('src/mavlink/CMakeLists.txt').read(); print(','.join(re.search(r'set\('+sys.argv[1]+r'([^)]*)\)', s).group(1).split()))" "$1"; }
+TYPED=$(cmake_list mavlink_typed)
+ENUMS=$(cmake_list mavlink_enums)
 python3 src/mavlink/gen_mavlink.py --xml-dir src/mavlink/definitions --out-dir "$OUT/gen" --typed "$TYPED" --enums "$ENUMS" 2>/dev/null
 
 SOURCES=(src/mavlink/frame.cpp src/mavlink/parser.cpp src/mavlink/signing.cpp src/mavlink/json_codec.cpp

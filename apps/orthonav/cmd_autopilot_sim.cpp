@@ -16,6 +16,7 @@
 
 #include "autopilot_sim/autopilot_sim.hpp"
 #include "camera/frame_source.hpp"
+#include "camera/camera_check.hpp"
 #include "commands.hpp"
 #include "fc/clock.hpp"
 
@@ -60,6 +61,7 @@ void add_autopilot_sim(CLI::App& app, Action& action) {
   auto hints = std::make_shared<std::vector<std::string>>();
   auto listen = std::make_shared<std::string>("tcp://127.0.0.1:5760");
   auto out = std::make_shared<std::string>();
+  auto params = std::make_shared<std::vector<std::string>>();
   cmd->add_option("--map", cfg->map_path, "imagery orthonav matches against (the route stays over it)")->required();
   cmd->add_option("--render-from", cfg->render_from_path, "imagery the camera sees (the route stays over it too)");
   cmd->add_option("--seed", cfg->seed, "route, wind and sensor errors")->default_val(1);
@@ -80,12 +82,32 @@ void add_autopilot_sim(CLI::App& app, Action& action) {
   cmd->add_option("--wait-for-client-s", cfg->wait_for_client_s, "give up when nobody connects")->default_val(60.0);
   cmd->add_option("--listen", *listen, "serve this (tcp://ADDR:PORT, as SITL does; udp:// and serial: work too)");
   cmd->add_option("--out", *out, "folder for score.json, gps_input.csv, truth.csv, statustext.csv")->required();
-  cmd->callback([&action, cfg, blanks, outages, hints, listen, out] {
+  cmd->add_option("--param", *params,
+                  "NAME=VALUE: answer PARAM_REQUEST_READ with this value (NAME=none: no such parameter); repeatable");
+  cmd->callback([&action, cfg, blanks, outages, hints, listen, out, params] {
     action = [=] {
       autopilot_sim::AutopilotSimConfig c = *cfg;
       for (const auto& b : *blanks) c.blank_spans_s.push_back(parse_span(b, "--blank"));
       for (const auto& o : *outages) c.outages_s.push_back(parse_span(o, "--outage"));
       for (const auto& h : *hints) c.hints.push_back(parse_hint(h));
+      for (const auto& p : *params) {
+        const auto eq = p.find('=');
+        const std::string name = p.substr(0, eq), value = eq == std::string::npos ? "" : p.substr(eq + 1);
+        if (name.empty() || name.size() > 16 || value.empty())
+          throw std::invalid_argument("--param '" + p + "' is not NAME=VALUE (a name of up to 16 characters)");
+        if (value == "none") {
+          c.param_overrides[name] = std::nullopt;
+          continue;
+        }
+        std::size_t used = 0;
+        float v = 0;
+        try {
+          v = std::stof(value, &used);
+        } catch (const std::exception&) {
+        }
+        if (used != value.size()) throw std::invalid_argument("--param '" + p + "': the value must be a number or none");
+        c.param_overrides[name] = v;
+      }
       std::sort(c.hints.begin(), c.hints.end(), [](const auto& a, const auto& b) { return a.t_s < b.t_s; });
       c.listen = listen_spec(*listen);
       c.out_dir = *out;
@@ -122,63 +144,20 @@ void add_camera(CLI::App& app, Action& action) {
       if (src->starts_with("render:"))
         throw std::runtime_error("render: frames need a simulator's pose: check them through `orthonav run --camera render:...`");
       auto source = camera::make_frame_source(*src, so);
-      if (const auto err = source->open(); !err.empty()) throw std::runtime_error(err);
+      const auto check = camera::measure_camera(*source, so.clock, *seconds, *save);
+      if (!check.error.empty() && check.frames == 0) throw std::runtime_error(check.error);
+      if (!check.error.empty()) std::cerr << "camera check: " << check.error << "\n";
       fs::create_directories(*out);
-      std::vector<double> stamps, keypoints;
-      cv::Size size;
-      int saved = 0, channels = 0;
-      bool ended = false;
-      const double t0 = so.clock();
-      while (so.clock() - t0 < *seconds) {
-        camera::CapturedFrame f;
-        const auto r = source->read(f, 200);
-        if (r.status == camera::ReadStatus::kTimeout) continue;
-        if (r.status != camera::ReadStatus::kFrame) {
-          ended = r.status == camera::ReadStatus::kEnd;
-          if (!ended) std::cerr << "camera check: " << r.error << "\n";
-          break;
-        }
-        stamps.push_back(f.t_s);
-        size = f.image.size();
-        channels = f.image.channels();
-        cv::Mat grey;
-        if (f.image.channels() == 3) cv::cvtColor(f.image, grey, cv::COLOR_BGR2GRAY);
-        else grey = f.image;
-        std::vector<cv::Point2f> corners;
-        cv::goodFeaturesToTrack(grey, corners, 2000, 0.01, 10.0);
-        keypoints.push_back(1e6 * static_cast<double>(corners.size()) / static_cast<double>(grey.total()));
-        if (saved < *save) cv::imwrite((fs::path(*out) / ("frame_" + std::to_string(saved++) + ".jpg")).string(), f.image);
-      }
-      source->close();
-      nlohmann::json j;
-      j["source"] = source->describe();
-      j["frames"] = stamps.size();
-      j["end_of_stream"] = ended;
-      if (stamps.size() >= 2) {
-        std::vector<double> d;
-        for (std::size_t i = 1; i < stamps.size(); ++i) d.push_back(stamps[i] - stamps[i - 1]);
-        double mean = 0, var = 0;
-        for (double x : d) mean += x / static_cast<double>(d.size());
-        for (double x : d) var += (x - mean) * (x - mean) / static_cast<double>(d.size());
-        j["rate_hz"] = 1.0 / mean;
-        j["exposure_spacing_ms"] = {{"mean", 1e3 * mean}, {"std", 1e3 * std::sqrt(var)},
-                                    {"min", 1e3 * *std::min_element(d.begin(), d.end())},
-                                    {"max", 1e3 * *std::max_element(d.begin(), d.end())}};
-        j["time_ordered"] = std::all_of(d.begin(), d.end(), [](double x) { return x > 0; });
-      }
-      if (!stamps.empty()) {
-        j["frame_size"] = {size.width, size.height};
-        j["channels"] = channels;
-        double mean = 0;
-        for (double k : keypoints) mean += k / static_cast<double>(keypoints.size());
-        j["keypoints_per_megapixel"] = mean;
-        if (!config->empty())
-          j["matches_camera_config"] = size.width == so.config.model.width_px && size.height == so.config.model.height_px;
-      }
+      int saved = 0;
+      for (const auto& img : check.kept)
+        cv::imwrite((fs::path(*out) / ("frame_" + std::to_string(saved++) + ".jpg")).string(), img);
+      nlohmann::json j = camera::to_json(check);
+      if (check.frames > 0 && !config->empty())
+        j["matches_camera_config"] = check.size.width == so.config.model.width_px && check.size.height == so.config.model.height_px;
       j["saved"] = saved;
       j["saved_to"] = *out;
       std::cout << j.dump(2) << std::endl;
-      return stamps.empty() ? 1 : 0;
+      return check.frames == 0 ? 1 : 0;
     };
   });
 }

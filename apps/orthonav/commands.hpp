@@ -19,6 +19,7 @@ void add_score(CLI::App& app, Action& action);
 void add_vo(CLI::App& app, Action& action);
 void add_match(CLI::App& app, Action& action);  // cmd_match.cpp
 void add_run(CLI::App& app, Action& action);      // cmd_link.cpp
+void add_doctor(CLI::App& app, Action& action);   // cmd_link.cpp
 void add_mavlink(CLI::App& app, Action& action);  // cmd_link.cpp
 void add_autopilot_sim(CLI::App& app, Action& action);  // cmd_autopilot_sim.cpp
 void add_camera(CLI::App& app, Action& action);         // cmd_autopilot_sim.cpp

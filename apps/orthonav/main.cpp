@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   orthonav::app::add_vo(app, action);
   orthonav::app::add_match(app, action);
   orthonav::app::add_run(app, action);
+  orthonav::app::add_doctor(app, action);
   orthonav::app::add_mavlink(app, action);
   orthonav::app::add_autopilot_sim(app, action);
   orthonav::app::add_camera(app, action);

@@ -1,5 +1,6 @@
 // cpp-httplib adapter for handle_request: one listening thread, a small pool, a body limit.
 #include <stdexcept>
+#include <chrono>
 #include <thread>
 
 #include "api/api.hpp"
@@ -46,6 +47,9 @@ HttpApi::HttpApi(ApiConfig config, ApiHandlers handlers) : impl_(std::make_uniqu
     throw std::runtime_error("HTTP API: cannot listen on " + config.bind + ":" + std::to_string(config.port) +
                              " (in use? give --api-port, or --api-port -1 for none)");
   impl_->thread = std::thread([this] { impl_->server.listen_after_bind(); });
+  // httplib's stop() does nothing before the listen loop runs: a server destroyed at once would
+  // then never be stopped. Construction returns once it is serving.
+  for (int i = 0; i < 2000 && !srv.is_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
 }
 
 HttpApi::~HttpApi() {

@@ -121,6 +121,16 @@ void validate(const AutopilotSimConfig& c) {
 
 }  // namespace
 
+std::map<std::string, float> default_autopilot_params() {
+  return {{"AHRS_EKF_TYPE", 3},    {"EK3_SRC1_POSXY", 3},  {"EK3_SRC1_VELXY", 3},  {"EK3_SRC1_POSZ", 1},
+          {"GPS1_TYPE", 14},       {"GPS2_TYPE", 0},       {"GPS1_DELAY_MS", 100}, {"GPS2_DELAY_MS", 0},
+          {"GPS_AUTO_SWITCH", 1},  {"GPS_PRIMARY", 0},     {"SERIAL0_PROTOCOL", 2}, {"SERIAL0_BAUD", 115},
+          {"SERIAL1_PROTOCOL", 2}, {"SERIAL1_BAUD", 57},   {"SERIAL2_PROTOCOL", 2}, {"SERIAL2_BAUD", 921},
+          {"SERIAL3_PROTOCOL", 5}, {"SERIAL3_BAUD", 230},  {"SERIAL4_PROTOCOL", -1}, {"SERIAL4_BAUD", 57},
+          {"SERIAL5_PROTOCOL", -1}, {"SERIAL5_BAUD", 57},  {"SERIAL6_PROTOCOL", -1}, {"SERIAL6_BAUD", 57},
+          {"SERIAL7_PROTOCOL", -1}, {"SERIAL7_BAUD", 57}};
+}
+
 nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<bool>& stop) {
   validate(c);
   // --- the flight, planned exactly as `orthonav simulate` plans it ---
@@ -253,9 +263,35 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
   std::vector<int> items_reached(plan.size(), 0);
   std::vector<double> route_distance_m;  // 10 Hz
 
+  std::map<std::string, float> ap_params = default_autopilot_params();
+  for (const auto& [name, value] : c.param_overrides) {
+    if (value) ap_params[name] = *value;
+    else ap_params.erase(name);
+  }
+  uint64_t param_requests = 0;
+
   auto handle = [&](const Incoming& in, double now_sim) {
     const Frame& f = in.frame;
     switch (f.msgid) {
+      case ParamRequestRead::kId: {
+        const auto m = *f.as<ParamRequestRead>();
+        if (m.target_system != kSysid) break;
+        ++param_requests;
+        std::string name(m.param_id.begin(), m.param_id.end());
+        name = name.substr(0, name.find('\0'));
+        auto it = m.param_index >= 0 && static_cast<std::size_t>(m.param_index) < ap_params.size()
+                      ? std::next(ap_params.begin(), m.param_index)
+                      : ap_params.find(name);
+        if (it == ap_params.end()) break;  // as ArduPilot: no answer for a name it does not have
+        ParamValue v;
+        std::copy_n(it->first.begin(), std::min<std::size_t>(16, it->first.size()), v.param_id.begin());
+        v.param_value = it->second;
+        v.param_type = MAV_PARAM_TYPE_REAL32;
+        v.param_count = static_cast<uint16_t>(ap_params.size());
+        v.param_index = static_cast<uint16_t>(std::distance(ap_params.begin(), it));
+        send(v);
+        break;
+      }
       case Heartbeat::kId:
         if (f.compid != kCompid || f.sysid != kSysid) {
           companion_sysid = f.sysid;
@@ -603,6 +639,7 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
   score["statustexts"] = statustexts;
   score["named_value_float"] = named_values;
   score["commands_received"] = commands;
+  score["param_requests"] = param_requests;
   score["gps_input_other_gps_id"] = gps_inputs_other_id;
   score["gps_input_total"] = received.size();
   score["navigate_on_gps_input"] = c.navigate_on_gps_input;

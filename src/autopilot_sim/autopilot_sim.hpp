@@ -2,13 +2,16 @@
 // and talks MAVLink 2 to `orthonav run` as ArduPlane does to a companion computer: HEARTBEAT,
 // SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM answered (HIGHRES_IMU refused, as ArduPlane does),
 // RAW_IMU, ATTITUDE, SCALED_PRESSURE, VFR_HUD, GLOBAL_POSITION_INT, GPS_RAW_INT, EKF_STATUS_REPORT,
-// SYSTEM_TIME, SIMSTATE / SIM_STATE with the true pose, routed operator hints, COMMAND_ACKs. It
+// SYSTEM_TIME, SIMSTATE / SIM_STATE with the true pose, routed operator hints, COMMAND_ACKs,
+// PARAM_VALUE for PARAM_REQUEST_READ (a parameter table that tests can misconfigure). It
 // consumes GPS_INPUT and scores it against its truth at exit; optionally it navigates on it.
 #pragma once
 
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <map>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -42,7 +45,13 @@ struct AutopilotSimConfig {
   double score_after_s = 0.0;    // GPS_INPUT received before this (sim time) is not scored
   std::filesystem::path out_dir;
   double model_rate_hz = 200.0;
+  // Parameters answered to PARAM_REQUEST_READ, over the defaults of a well set-up ArduPlane
+  // (default_autopilot_params()); nullopt removes one (an older firmware's missing name).
+  std::map<std::string, std::optional<float>> param_overrides;
 };
+
+// The parameters of an ArduPlane set up for orthonav on GPS1 and SERIAL2 at 921600 baud.
+std::map<std::string, float> default_autopilot_params();
 
 // Runs the flight (blocking, real time) and writes out_dir/score.json, gps_input.csv, truth.csv,
 // statustext.csv. Returns the score. Throws std::runtime_error / SimError for bad options.

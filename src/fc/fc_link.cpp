@@ -67,6 +67,22 @@ void FcLink::stop() {
 
 bool FcLink::autopilot_alive() const { return autopilot_alive_.load(); }
 
+std::optional<AutopilotInfo> FcLink::autopilot() const {
+  std::lock_guard lock(state_mutex_);
+  return tracker_.autopilot();
+}
+
+bool FcLink::request_param(const std::string& name) {
+  const auto ap = autopilot();
+  if (!ap || name.empty() || name.size() > 16) return false;
+  mavlink::ParamRequestRead m;
+  m.target_system = ap->sysid;
+  m.target_component = ap->compid;
+  std::copy(name.begin(), name.end(), m.param_id.begin());  // NUL-padded; no terminator at 16 characters
+  m.param_index = -1;  // by name
+  return send(m);
+}
+
 void FcLink::post_statustext(uint8_t severity, const std::string& text) {
   statustext_.post(severity, text, to_t_s(clock_().mono));
 }
@@ -253,6 +269,7 @@ void FcLink::handle_frame(const mavlink::Frame& f, const TimeSample& arrival) {
   if (from_autopilot(f, t_s)) {
     link_->pin_peer_to_last_sender();  // UDP listen: replies go to the autopilot, not to whoever sent last
     ingest_.on_frame(f, arrival);
+    if (cb_.on_autopilot_frame) cb_.on_autopilot_frame(f, t_s);
   }
 }
 

@@ -63,6 +63,9 @@ struct FcCallbacks {
   IngestCallbacks ingest;  // reader thread
   std::function<void(const ReLocalizationHint&)> on_hint;            // reader thread
   std::function<void(bool alive, const AutopilotInfo&)> on_autopilot;  // housekeeping thread only
+  // Every frame from the autopilot, after ingest (reader thread): PARAM_VALUE, SYSTEM_TIME, ... for
+  // tools such as `orthonav doctor`.
+  std::function<void(const mavlink::Frame&, double t_s)> on_autopilot_frame;
 };
 
 class FcLink {
@@ -84,7 +87,11 @@ class FcLink {
   nlohmann::json status() const;
   GpsInputStats gps_stats() const { return gps_->stats(); }
   bool autopilot_alive() const;
+  std::optional<AutopilotInfo> autopilot() const;
   uint8_t our_sysid() const { return our_sysid_.load(); }
+  // PARAM_REQUEST_READ of one parameter by name (the answer comes as PARAM_VALUE through
+  // on_autopilot_frame). False when no autopilot has been heard yet or the send failed.
+  bool request_param(const std::string& name);
 
  private:
   template <class Msg>

@@ -46,7 +46,21 @@ nlohmann::json Service::Latency::summary() const {
 
 double Service::now_s() const { return fc::to_t_s(std::chrono::steady_clock::now()); }
 
-namespace {
+MissionCorridor mission_corridor(const ServiceConfig& cfg) {
+  MissionCorridor c;
+  c.buffer_m = cfg.preload_buffer_m;
+  if (!cfg.plan.empty()) {
+    c.polyline = maps::read_flight_plan(cfg.plan).waypoints;
+    c.from = "plan " + cfg.plan;
+  } else if (cfg.map.ends_with(".mbtiles")) {
+    if (const auto sc = maps::MbtilesStore(cfg.map, maps::MbtilesStore::Mode::kReadOnly).corridor()) {
+      c.polyline = sc->polyline;
+      c.buffer_m = std::min(c.buffer_m, sc->buffer_m);
+      c.from = "the store's corridor";
+    }
+  }
+  return c;
+}
 
 // M4: the map is tiled with bounded memory; the flight's corridor is read into RAM before the
 // flight, so matching does no disk I/O while flying it.
@@ -54,31 +68,20 @@ std::shared_ptr<const maps::TiledMap> open_mission_map(const ServiceConfig& cfg)
   maps::TiledMapOptions o;
   o.cache_budget_bytes = cfg.map_cache_mb << 20;
   auto map = maps::open_tiled_map(cfg.map, o);
-  std::vector<geo::LatLon> corridor;
-  double buffer = cfg.preload_buffer_m;
-  if (!cfg.plan.empty()) {
-    corridor = maps::read_flight_plan(cfg.plan).waypoints;
-  } else if (cfg.map.ends_with(".mbtiles")) {
-    if (const auto c = maps::MbtilesStore(cfg.map, maps::MbtilesStore::Mode::kReadOnly).corridor()) {
-      corridor = c->polyline;
-      buffer = std::min(buffer, c->buffer_m);
-    }
-  }
-  if (corridor.empty()) {
+  const MissionCorridor corridor = mission_corridor(cfg);
+  if (corridor.polyline.empty()) {
     spdlog::warn("service: map {}: no flight plan (--plan) and no corridor in the store: tiles load from disk in flight",
                  map->description());
     return map;
   }
   const auto t0 = std::chrono::steady_clock::now();
-  const size_t n = map->preload_corridor(corridor, buffer, cfg.preload_min_gsd_m);
+  const size_t n = map->preload_corridor(corridor.polyline, corridor.buffer_m, cfg.preload_min_gsd_m);
   const auto st = map->stats();
-  spdlog::info("service: map {}: corridor +/- {:.0f} m preloaded, {} tiles, {:.1f} MB in {:.1f} s", map->description(), buffer, n,
-               static_cast<double>(st.preloaded_bytes) / 1e6,
+  spdlog::info("service: map {}: corridor +/- {:.0f} m preloaded, {} tiles, {:.1f} MB in {:.1f} s", map->description(),
+               corridor.buffer_m, n, static_cast<double>(st.preloaded_bytes) / 1e6,
                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   return map;
 }
-
-}  // namespace
 
 Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   auto transport = link::make_transport(link::parse_connection(cfg_.fc_connection));

@@ -20,6 +20,7 @@
 
 #include "camera/capture.hpp"
 #include "fc/fc_link.hpp"
+#include "geo/geo.hpp"
 #include "pipeline/nav_pipeline.hpp"
 #include "service/lifecycle.hpp"
 #include "service/state_file.hpp"
@@ -75,6 +76,16 @@ struct ServiceConfig {
 };
 
 class Recorder;
+
+// The corridor the flight preloads: --plan, else the store's own; an empty polyline when neither.
+struct MissionCorridor {
+  std::vector<geo::LatLon> polyline;
+  double buffer_m = 0.0;
+  std::string from;  // "plan FILE", "the store's corridor"
+};
+MissionCorridor mission_corridor(const ServiceConfig& cfg);
+// The map of cfg.map with that corridor preloaded (throws for a missing or unreadable map).
+std::shared_ptr<const maps::TiledMap> open_mission_map(const ServiceConfig& cfg);
 
 class Service {
  public:
