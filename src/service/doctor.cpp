@@ -465,9 +465,14 @@ void check_link(const ServiceConfig& cfg, const DoctorOptions& o, DoctorReport& 
 }
 
 void check_camera(const ServiceConfig& cfg, const DoctorOptions& o, std::future<camera::CameraCheck>* measured,
-                  DoctorReport& rep) {
+                  const std::string& setup_error, DoctorReport& rep) {
   DoctorItem i{"camera"};
-  if (cfg.imu_only) {
+  if (!setup_error.empty()) {
+    i.verdict = Verdict::kFail;
+    i.detail = setup_error;
+    i.fix = "give --camera SRC and a --camera-config calibrated at the streaming size (OpenCV calibration YAML; "
+            "the layout: /usr/share/orthonav/cameras/)";
+  } else if (cfg.imu_only) {
     i.verdict = Verdict::kSkip;
     i.detail = "--estimator dr: no camera used";
   } else if (cfg.camera.empty()) {
@@ -564,7 +569,9 @@ void check_map_and_terrain(const ServiceConfig& cfg, DoctorReport& rep) {
   try {
     corridor = mission_corridor(cfg);
   } catch (const std::exception& e) {
-    rep.items.push_back({"flight plan", Verdict::kFail, e.what(), "give a readable plan (.plan, .waypoints, .kml, .gpx, .csv)"});
+    // An unreadable store is the map item's failure; an unreadable plan is its own.
+    if (!cfg.plan.empty())
+      rep.items.push_back({"flight plan", Verdict::kFail, e.what(), "give a readable plan (.plan, .waypoints, .kml, .gpx, .csv)"});
   }
   if (cfg.map.empty()) {
     rep.items.push_back({"map", Verdict::kWarn, "no map: no absolute fixes, so the position drifts without bound",
@@ -801,6 +808,7 @@ DoctorReport run_doctor(const ServiceConfig& cfg, const DoctorOptions& o) {
   // The camera is measured while the link is checked: both take a few seconds.
   std::future<camera::CameraCheck> camera_measured;
   std::unique_ptr<camera::FrameSource> source;
+  std::string camera_error;
   const bool measure_camera = !cfg.imu_only && !cfg.camera.empty() && !cfg.camera.starts_with("render:");
   if (measure_camera) {
     try {
@@ -810,11 +818,11 @@ DoctorReport run_doctor(const ServiceConfig& cfg, const DoctorOptions& o) {
       source = camera::make_frame_source(cfg.camera, so);
       camera_measured = std::async(std::launch::async, [&source, so, &o] { return camera::measure_camera(*source, so.clock, o.measure_s); });
     } catch (const std::exception& e) {
-      rep.items.push_back({"camera", Verdict::kFail, e.what(), "fix --camera / --camera-config"});
+      camera_error = e.what();
     }
   }
   check_link(cfg, o, rep);
-  if (!measure_camera || camera_measured.valid()) check_camera(cfg, o, camera_measured.valid() ? &camera_measured : nullptr, rep);
+  check_camera(cfg, o, camera_measured.valid() ? &camera_measured : nullptr, camera_error, rep);
   check_map_and_terrain(cfg, rep);
   check_disk(cfg, o, rep);
   check_state_file(cfg, rep);
