@@ -4,14 +4,12 @@
 set -euo pipefail
 
 PACKAGES=(
-  build-essential cmake ninja-build pkg-config git
-  libeigen3-dev libopencv-dev libgeographiclib-dev libgdal-dev gdal-bin
-  libyaml-cpp-dev libcli11-dev libspdlog-dev nlohmann-json3-dev
-  libexif-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev libcpp-httplib-dev libsystemd-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
+  build-essential cmake ninja-build pkg-config git gdal-bin
   gstreamer1.0-plugins-base   # videotestsrc/videoconvert: the camera tests' GStreamer source
   clang libclang-rt-14-dev   # libFuzzer + sanitizers for the MAVLink parser fuzz test
 )
+# The libraries (their -dev packages), shared with the arm64 cross-build.
+while read -r p; do [[ -n "$p" && "$p" != \#* ]] && PACKAGES+=("$p"); done < "$(dirname "$0")/deb_libraries.txt"
 
 # The MAVLink tables are generated with python3; the link tests' peer (node-mavlink) needs Node.js.
 command -v python3 >/dev/null 2>&1 || PACKAGES+=(python3)

@@ -20,7 +20,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "camera/camera_config.hpp"
+#include "geo/geo.hpp"
+#include "localize/object_localizer.hpp"
 #include "replay/replay.hpp"
+
+#include <httplib.h>  // after Eigen (its _res macro)
 
 namespace fs = std::filesystem;
 
@@ -80,13 +85,74 @@ void print(const std::string& name, const Flight& f) {
   }
 }
 
+// truth.csv of autopilot-sim: t_s, lat, lon, alt (MSL), roll/pitch/yaw (deg).
+struct TruthRow {
+  double t_s, lat, lon, alt, roll, pitch, yaw;
+};
+std::vector<TruthRow> read_truth(const fs::path& csv) {
+  std::vector<TruthRow> rows;
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  while (std::getline(in, line)) {
+    TruthRow r{};
+    if (std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf,%lf", &r.t_s, &r.lat, &r.lon, &r.alt, &r.roll, &r.pitch, &r.yaw) == 7)
+      rows.push_back(r);
+  }
+  return rows;
+}
+
+// Asks the running service's POST /localize for fixed pixels of the nav camera twice a second.
+struct LocalizeProbe {
+  struct Answer {
+    double u, v, lat, lon, sigma_h_m, slant_m, t_unix_s;
+  };
+  std::vector<Answer> answers;
+  int refused = 0, errors = 0;
+  std::atomic<bool> stop{false};
+  std::thread thread;
+  explicit LocalizeProbe(int port) {
+    thread = std::thread([this, port] {
+      httplib::Client cli("127.0.0.1", port);
+      cli.set_connection_timeout(0, 300000);
+      const double pixels[][2] = {{480, 360}, {100, 100}, {860, 620}, {200, 600}, {760, 140}};
+      for (int k = 0; !stop; ++k) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(500));
+        const auto& px = pixels[k % 5];
+        const std::string body = "{\"u_px\": " + std::to_string(px[0]) + ", \"v_px\": " + std::to_string(px[1]) + "}";
+        const auto res = cli.Post("/localize", body, "application/json");
+        if (!res) {
+          ++errors;  // not up yet, or the service is between runs
+          continue;
+        }
+        if (res->status != 200) {
+          ++refused;  // e.g. no valid estimate during the link outage
+          continue;
+        }
+        const auto j = nlohmann::json::parse(res->body);
+        answers.push_back({px[0], px[1], j["lat_deg"], j["lon_deg"], j["sigma_h_m"], j["slant_range_m"], j["t_unix_s"]});
+      }
+    });
+  }
+  ~LocalizeProbe() { finish(); }
+  void finish() {
+    stop = true;
+    if (thread.joinable()) thread.join();
+  }
+};
+
 }  // namespace
 
 // 130 s over the demo route (90 and 180 degree turns), a 12 s cloud span and a 6 s link outage
 // (IMU, attitude, baro and the camera all vanish), then the recording of the same run replayed.
+// Meanwhile the AI computer's side asks POST /localize for fixed pixels, and each answer is compared
+// with where that pixel's ray from the true pose at that moment meets the ground.
 TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
-  const Flight f = fly("demo", port_for(0), "--route " + kDemoRoute + " --seed 5 --blank 40:52 --outage 95:101", "--record rec",
-                       130.0);
+  const int api_port = port_for(0) + 2;
+  LocalizeProbe probe(api_port);
+  const Flight f = fly("demo", port_for(0), "--route " + kDemoRoute + " --seed 5 --blank 40:52 --outage 95:101",
+                       "--record rec --api-port " + std::to_string(api_port), 130.0);
+  probe.finish();
   print("demo", f);
   ASSERT_TRUE(f.score.contains("within_20m")) << "no score.json in " << f.dir;
   const auto& s = f.score;
@@ -127,6 +193,56 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
               s["median_m"].get<double>(), report.score.max_m);
   EXPECT_GE(report.score.within_20m, 0.9);
   EXPECT_LE(std::fabs(report.score.median_m - s["median_m"].get<double>()), 2.0);
+
+  // Object localization against the truth (S6): the same camera model, the true pose, flat ground.
+  const auto truth = read_truth(f.dir / "sim" / "truth.csv");
+  ASSERT_FALSE(truth.empty());
+  const double started = s.value("started_unix_s", 0.0);
+  const auto cam = orthonav::camera::default_camera_config().model;
+  std::vector<double> err, ratio;
+  std::vector<std::pair<double, double>> by_range;  // (slant range, error)
+  for (const auto& a : probe.answers) {
+    const double t = a.t_unix_s - started;
+    auto it = std::lower_bound(truth.begin(), truth.end(), t, [](const TruthRow& r, double x) { return r.t_s < x; });
+    if (it == truth.begin() || it == truth.end()) continue;
+    const TruthRow& b = *it;
+    const TruthRow& p = *(it - 1);
+    const double w = (t - p.t_s) / (b.t_s - p.t_s);
+    auto lerp = [w](double x0, double x1) { return x0 + w * (x1 - x0); };
+    double dyaw = b.yaw - p.yaw;
+    dyaw -= 360.0 * std::round(dyaw / 360.0);
+    orthonav::localize::AircraftState st;
+    st.position = {lerp(p.lat, b.lat), lerp(p.lon, b.lon), lerp(p.alt, b.alt)};
+    st.attitude = {orthonav::geo::deg2rad(lerp(p.roll, b.roll)), orthonav::geo::deg2rad(lerp(p.pitch, b.pitch)),
+                   orthonav::geo::deg2rad(p.yaw + w * dyaw)};
+    const auto g = orthonav::localize::localize_pixel(cam, {a.u, a.v}, st, {}, 1650.0);
+    if (!g.ok) continue;
+    const double e = orthonav::geo::distance_m({a.lat, a.lon}, {g.position.lat_deg, g.position.lon_deg});
+    err.push_back(e);
+    ratio.push_back(e / a.sigma_h_m);
+    by_range.push_back({a.slant_m, e});
+  }
+  ASSERT_GE(err.size(), 150u) << probe.answers.size() << " answers, " << probe.refused << " refused, " << probe.errors << " no connection";
+  auto pct = [](std::vector<double> v, double q) {
+    std::sort(v.begin(), v.end());
+    return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
+  };
+  const double in1 = static_cast<double>(std::count_if(ratio.begin(), ratio.end(), [](double r) { return r <= 1.0; })) / static_cast<double>(ratio.size());
+  const double in2 = static_cast<double>(std::count_if(ratio.begin(), ratio.end(), [](double r) { return r <= 2.0; })) / static_cast<double>(ratio.size());
+  std::printf("[closed loop demo] /localize: %zu answers (%d refused, e.g. in the outage), error median %.1f m, p95 %.1f m, "
+              "max %.1f m; reported sigma holds %.0f %% within 1x, %.0f %% within 2x\n",
+              err.size(), probe.refused, pct(err, 0.5), pct(err, 0.95), pct(err, 1.0), 100 * in1, 100 * in2);
+  for (const auto& [lo, hi] : std::vector<std::pair<double, double>>{{0, 450}, {450, 600}, {600, 1e9}}) {
+    std::vector<double> e;
+    for (const auto& [r, x] : by_range)
+      if (r >= lo && r < hi) e.push_back(x);
+    if (!e.empty())
+      std::printf("[closed loop demo] /localize slant %4.0f-%4.0f m: %zu answers, median %.1f m, max %.1f m\n", lo,
+                  std::min(hi, 9999.0), e.size(), pct(e, 0.5), pct(e, 1.0));
+  }
+  EXPECT_LE(pct(err, 0.5), 15.0);
+  EXPECT_LE(pct(err, 0.95), 40.0);
+  EXPECT_GE(in2, 0.8) << "the reported accuracy is not far too optimistic";
 }
 
 // The same kind of flight, but the autopilot steers on the GPS_INPUT it gets: estimation errors move

@@ -142,7 +142,7 @@ const nlohmann::json& openapi_document() {
                                   "properties": {"pan_deg": {"type": "number", "default": 0},
                                                  "tilt_deg": {"type": "number", "default": 90, "description": "below the horizontal"},
                                                  "zoom": {"type": "number", "minimum": 1, "default": 1}}}}}}}},
-      "responses": {"200": {"description": "lat_deg, lon_deg, alt_m, sigma_h_m (DRMS), cov_ne_m2, slant_range_m, terrain"},
+      "responses": {"200": {"description": "lat_deg, lon_deg, alt_m, sigma_h_m (DRMS), cov_ne_m2, slant_range_m, terrain, t_unix_s (the time of the estimate used)"},
                     "400": {"description": "invalid request"},
                     "422": {"description": "cannot be located now (no estimate, above the horizon, ...)"}}}},
     "/openapi.json": {"get": {"summary": "this document", "responses": {"200": {"description": "OpenAPI 3"}}}}

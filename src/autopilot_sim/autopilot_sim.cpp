@@ -216,6 +216,8 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
 
   Streams streams;
   const auto t_start = Clock::now();
+  // Sim time 0 on the wall clock: lets a client relate what it saw (e.g. /localize answers) to truth.csv.
+  const double started_unix_s = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   auto sim_time = [&](Clock::time_point tp) { return std::chrono::duration<double>(tp - t_start).count(); };
   std::deque<sim::TruthState> truth_ring;  // the last seconds, to interpolate truth at arrivals
   auto truth_at = [&](double t) -> Eigen::Vector3d {
@@ -639,6 +641,7 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
   score["statustexts"] = statustexts;
   score["named_value_float"] = named_values;
   score["commands_received"] = commands;
+  score["started_unix_s"] = started_unix_s;
   score["param_requests"] = param_requests;
   score["gps_input_other_gps_id"] = gps_inputs_other_id;
   score["gps_input_total"] = received.size();

@@ -241,6 +241,7 @@ nlohmann::json Service::localize(const api::LocalizeRequest& r) {
           {"slant_range_m", g.slant_range_m},
           {"terrain", g.terrain_from_dem ? "dem" : "flat"},
           {"aircraft_sigma_h_m", out.sigma_h_m},
+          {"t_unix_s", unix_now_s()},  // when: the estimate is the one valid now
           {"camera", r.camera}};
 }
 
