@@ -60,7 +60,10 @@ cmake --build "$ROOT/build" -j "${JOBS:-2}"
 t2=$(date +%s)
 file "$ROOT/build/bin/orthonav"
 
-# 4. The unit tests under qemu-user (the toolchain file makes ctest run them through it).
-ctest --test-dir "$ROOT/build" -R "$TESTS" --output-on-failure -j "${JOBS:-2}"
+# 4. The unit tests under qemu-user (the toolchain file makes ctest run them through it). Tests that
+#    start the orthonav executable themselves are left out: without binfmt_misc the emulated test
+#    cannot exec an arm64 program.
+#    Emulation is 10-20x slower than this machine: a 30 s flight test takes 10 minutes.
+ctest --test-dir "$ROOT/build" -R "$TESTS" -E 'OrthonavRun' --output-on-failure --timeout 1800 -j "${JOBS:-2}"
 t3=$(date +%s)
 echo "cross_arm64: sysroot $((t1 - t0)) s, build $((t2 - t1)) s, tests under qemu $((t3 - t2)) s"

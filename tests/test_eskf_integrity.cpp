@@ -116,7 +116,10 @@ TEST(EskfIntegrity, ReanchorsAfterADisconnectedSegment) {
   ASSERT_NE(reset, events.end());
   std::printf("disconnected segment: error %.0f m (sigma_h %.0f m) before, reset of %.0f m, error %.1f m 10 s later\n",
               err_before, sigma_before, reset->value, r.horiz_error_m[110]);
-  EXPECT_GT(err_before, 50.0);
+  // How far 100 s of IMU alone drifts depends on the drawn IMU errors and on the platform's floating
+  // point (this seed: 55 m on x86-64, 37 m on aarch64, where GCC contracts to FMA): tens of metres.
+  EXPECT_GT(err_before, 30.0);
+  EXPECT_GT(err_before, 10.0 * r.horiz_error_m[110]);
   EXPECT_LT(reset->t_s, 101.5);
   EXPECT_LT(r.horiz_error_m[110], 15.0);
   // ...and the filter is consistent again (position NEES inside the 99.9 % quantile)
