@@ -99,7 +99,7 @@ void orientation_field(const cv::Mat& bgr, cv::Mat& c2, cv::Mat& s2) {
 
 // The frame warped into the window with the prior pose (position off by the prior error), then the
 // template's best shift in orientation correlation gives the position.
-MatchResult structure_match(const cv::Mat& query_bgr, const maps::MapWindow& window, const dataset::CameraModel& camera,
+MatchResult structure_match(const cv::Mat& query_bgr, const maps::MapWindow& window, const geo::CameraModel& camera,
                             const sim::CameraPose& true_pose, const geo::LocalFrame& frame, const Eigen::Vector3d& prior_offset_ned,
                             const geo::LatLon& truth) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -151,7 +151,7 @@ int main(int argc, char** argv) {
   std::printf("bench_season: %d queries, map %s\n", n, map_path.c_str());
   const maps::GeoRaster map = maps::GeoRaster::open(map_path);
   const double height_m = 400.0;
-  const dataset::CameraModel camera = sim::make_nadir_camera(800, 600, 60.0);
+  const geo::CameraModel camera = sim::make_nadir_camera(800, 600, 60.0);
   const double gsd_m = height_m / camera.fx_px;
   const int window_px = static_cast<int>(500.0 / gsd_m);
 

@@ -89,7 +89,7 @@ class OrthoSiftMatcher final : public SatelliteMatcher {
   SatelliteFix match(const MatchRequest& r, const maps::MapSource& map) override {
     SatelliteFix f;
     f.t_frame_s = r.t_frame_s;
-    dataset::CameraModel cam;
+    geo::CameraModel cam;
     std::string why;
     if (!prepare_request(r, cam, why)) return f;
     const GroundProjector proj(cam, r.attitude, r.height_agl_m);

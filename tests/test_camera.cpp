@@ -87,7 +87,7 @@ TEST(CameraConfig, ReadsOpenCvCalibrationFilesAndRefusesBadOnes) {
   EXPECT_DOUBLE_EQ(c.model.distortion[3], -0.002);
   EXPECT_DOUBLE_EQ(c.latency_s, 0.045);
   // 1.5 deg of pitch misalignment on top of the nadir mount.
-  const double angle = c.model.q_cam_to_body.angularDistance(dataset::CameraModel::nadir_mount());
+  const double angle = c.model.q_cam_to_body.angularDistance(geo::CameraModel::nadir_mount());
   EXPECT_NEAR(angle * 180.0 / 3.141592653589793, 1.5, 1e-9);
 
   std::ofstream(d / "bad.yaml") << "%YAML:1.0\nimage_width: 1280\nimage_height: 720\ncamera_matrix: [1, 2, 3]\n";

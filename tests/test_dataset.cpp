@@ -118,7 +118,7 @@ TEST(DatasetError, NamesFileLineAndColumn) {
 }
 
 TEST(CameraModel, NadirMountPutsImageTopAtTheNose) {
-  const Eigen::Matrix3d r = dataset::CameraModel::nadir_mount().toRotationMatrix();
+  const Eigen::Matrix3d r = geo::CameraModel::nadir_mount().toRotationMatrix();
   EXPECT_TRUE(r.col(0).isApprox(Eigen::Vector3d(0, 1, 0), 1e-12));   // image right = right wing
   EXPECT_TRUE(r.col(1).isApprox(Eigen::Vector3d(-1, 0, 0), 1e-12));  // image down = aft
   EXPECT_TRUE(r.col(2).isApprox(Eigen::Vector3d(0, 0, 1), 1e-12));   // optical axis = down
@@ -210,7 +210,7 @@ TEST(Dataset, OptionalFilesAndColumns) {
   EXPECT_FALSE(d.frames[0].alt_m);
   EXPECT_TRUE(d.imu.empty());
   EXPECT_EQ(d.flight.name, dir.filename().string());
-  EXPECT_TRUE(d.flight.camera.q_cam_to_body.isApprox(dataset::CameraModel::nadir_mount()));
+  EXPECT_TRUE(d.flight.camera.q_cam_to_body.isApprox(geo::CameraModel::nadir_mount()));
   EXPECT_EQ(d.flight.initial_fix_sigma_m, 5.0);
   EXPECT_TRUE(d.map_path().empty());
   EXPECT_TRUE(dataset::load_truth(dir).empty());

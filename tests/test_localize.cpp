@@ -17,13 +17,13 @@ using namespace orthonav::localize;
 
 namespace {
 
-dataset::CameraModel camera(double fx = 1000.0) {
-  dataset::CameraModel c;
+geo::CameraModel camera(double fx = 1000.0) {
+  geo::CameraModel c;
   c.width_px = 1280, c.height_px = 720;
   c.fx_px = c.fy_px = fx;
   c.cx_px = 639.5, c.cy_px = 359.5;
   c.distortion = {-0.08, 0.02, 0.0005, -0.0003, 0.0};
-  c.q_cam_to_body = dataset::CameraModel::nadir_mount();
+  c.q_cam_to_body = geo::CameraModel::nadir_mount();
   return c;
 }
 
@@ -37,7 +37,7 @@ AircraftState level_at(double alt_m, double yaw_deg = 0.0) {
 }
 
 // Where a ground point appears in the camera (the inverse of the localizer, written independently).
-std::optional<cv::Point2d> project(const dataset::CameraModel& c, const AircraftState& a, const geo::LatLonAlt& target) {
+std::optional<cv::Point2d> project(const geo::CameraModel& c, const AircraftState& a, const geo::LatLonAlt& target) {
   const geo::LocalFrame f(a.position);
   const Eigen::Vector3d p = f.to_ned(target);
   const Eigen::Matrix3d r_cam_to_ned = geo::quat_from_euler(a.attitude).toRotationMatrix() * c.q_cam_to_body.toRotationMatrix();
@@ -52,7 +52,7 @@ std::optional<cv::Point2d> project(const dataset::CameraModel& c, const Aircraft
 
 // A ground point near where the optical axis meets flat ground at `ground_alt`, `spread` x the slant
 // range off it: mostly inside the image (written without the localizer).
-std::optional<geo::LatLonAlt> near_axis(const dataset::CameraModel& c, const AircraftState& a, double ground_alt, double spread,
+std::optional<geo::LatLonAlt> near_axis(const geo::CameraModel& c, const AircraftState& a, double ground_alt, double spread,
                                         std::mt19937& rng) {
   const Eigen::Vector3d axis = geo::quat_from_euler(a.attitude).toRotationMatrix() * c.q_cam_to_body.toRotationMatrix() *
                                Eigen::Vector3d::UnitZ();

@@ -60,7 +60,7 @@ class SimRenderer : public ::testing::Test {
     const geo::LocalFrame frame({blob.lat_deg + 0.001, blob.lon_deg - 0.0015, ground_alt});
     const Eigen::Vector3d blob_ned = frame.to_ned({blob.lat_deg, blob.lon_deg, ground_alt});
     const double ground_down = blob_ned.z();
-    const dataset::CameraModel cam = make_nadir_camera(320, 240, 60.0);
+    const geo::CameraModel cam = make_nadir_camera(320, 240, 60.0);
     const Eigen::Quaterniond q = geo::quat_from_euler(att);
     CameraPose pose = camera_pose(cam, Eigen::Vector3d::Zero(), q);
     const Eigen::Vector3d axis = pose.q_cam_to_ned * Eigen::Vector3d::UnitZ();
@@ -120,7 +120,7 @@ TEST_F(SimRenderer, BlobLandsWhereProjectSays) {
 }
 
 TEST(SimCamera, ProjectMatchesOpenCv) {
-  const dataset::CameraModel cam = make_nadir_camera(960, 720, 60.0);
+  const geo::CameraModel cam = make_nadir_camera(960, 720, 60.0);
   const CameraPose pose = camera_pose(cam, Eigen::Vector3d(10, -20, -400),
                                       geo::quat_from_euler({geo::deg2rad(12), geo::deg2rad(-5), geo::deg2rad(140)}));
   std::vector<cv::Point3d> obj;
@@ -151,7 +151,7 @@ TEST(SimCamera, ProjectMatchesOpenCv) {
 }
 
 TEST(SimCamera, NadirCameraLooksDownWithNoseUp) {
-  const dataset::CameraModel cam = make_nadir_camera(640, 480, 60.0);
+  const geo::CameraModel cam = make_nadir_camera(640, 480, 60.0);
   const CameraPose pose = camera_pose(cam, Eigen::Vector3d(0, 0, -100), Eigen::Quaterniond::Identity());
   const Eigen::Vector2d centre = *project(cam, pose, Eigen::Vector3d(0, 0, 0));
   EXPECT_NEAR(centre.x(), cam.cx_px, 1e-9);
@@ -184,7 +184,7 @@ TEST(SimSensor, MotionBlurKernelIsCentredAndNormalised) {
 TEST_F(SimRenderer, ViewOffTheMapReportsMissingImagery) {
   const geo::LatLon corner = raster_->latlon_at({0.0, 0.0});
   const geo::LocalFrame frame({corner.lat_deg, corner.lon_deg, 0.0});
-  const dataset::CameraModel cam = make_nadir_camera(160, 120, 60.0);
+  const geo::CameraModel cam = make_nadir_camera(160, 120, 60.0);
   const Renderer renderer(*raster_, frame, cam, 0.0, 16);
   const RenderedView view = renderer.render(camera_pose(cam, Eigen::Vector3d(0, 0, -100), Eigen::Quaterniond::Identity()));
   EXPECT_GT(view.missing_fraction, 0.6);

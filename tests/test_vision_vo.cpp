@@ -28,8 +28,8 @@ const maps::GeoRaster& ftan() {
   return r;
 }
 
-dataset::CameraModel vo_camera() {
-  dataset::CameraModel c = vtest::test_camera(1280, 720, 1100.0);
+geo::CameraModel vo_camera() {
+  geo::CameraModel c = vtest::test_camera(1280, 720, 1100.0);
   c.distortion = {-0.08, 0.02, 0.0005, -0.0003, 0.0};
   return c;
 }
@@ -131,7 +131,7 @@ TEST(GroundProjector, PixelGroundRoundTripWithDistortionAndTilt) {
   EXPECT_NEAR(axis->x(), -500.0 * std::tan(geo::deg2rad(10.0)), 1e-6);
   // Bad inputs are flagged, not thrown.
   EXPECT_FALSE(GroundProjector(cam, {0, 0, 0}, -3.0).valid());
-  EXPECT_FALSE(GroundProjector(dataset::CameraModel{}, {0, 0, 0}, 100.0).valid());
+  EXPECT_FALSE(GroundProjector(geo::CameraModel{}, {0, 0, 0}, 100.0).valid());
   EXPECT_FALSE(GroundProjector(cam, {std::nan(""), 0, 0}, 100.0).valid());
 }
 

@@ -65,12 +65,12 @@ class ImageMapSource final : public maps::MapSource {
   geo::LatLon tl_, br_;
 };
 
-inline dataset::CameraModel test_camera(int width = 960, int height = 720, double fx = 800.0) {
-  dataset::CameraModel c;
+inline geo::CameraModel test_camera(int width = 960, int height = 720, double fx = 800.0) {
+  geo::CameraModel c;
   c.width_px = width, c.height_px = height;
   c.fx_px = c.fy_px = fx;
   c.cx_px = (width - 1) / 2.0, c.cy_px = (height - 1) / 2.0;
-  c.q_cam_to_body = dataset::CameraModel::nadir_mount();
+  c.q_cam_to_body = geo::CameraModel::nadir_mount();
   return c;
 }
 
@@ -92,7 +92,7 @@ struct TrialOptions {
   double wrong_prior_min_m = 0.0;   // > 0: the prior is this far (or more) off -> no fix may be accepted
 };
 
-inline Trial make_trial(const maps::MapSource& query_imagery, const dataset::CameraModel& cam, std::mt19937& rng,
+inline Trial make_trial(const maps::MapSource& query_imagery, const geo::CameraModel& cam, std::mt19937& rng,
                         const TrialOptions& o, double t_s = 0.0) {
   std::normal_distribution<double> n01(0, 1);
   std::uniform_real_distribution<double> u01(0, 1);

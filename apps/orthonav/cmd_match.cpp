@@ -34,7 +34,7 @@ struct MatchCli {
 // The matches drawn side by side: the frame on the left, the map around the fix (or the prior) on the
 // right at the frame's ground resolution and heading, so the two look alike when the fix is right.
 void draw_picture(const std::string& path, const cv::Mat& frame, const maps::MapSource& map, const vision::SatelliteFix& fix,
-                  const geo::LatLon& prior, const dataset::CameraModel& cam, const geo::EulerRad& att, double height_m) {
+                  const geo::LatLon& prior, const geo::CameraModel& cam, const geo::EulerRad& att, double height_m) {
   cv::Mat left;
   if (frame.channels() == 1) cv::cvtColor(frame, left, cv::COLOR_GRAY2BGR);
   else left = frame.clone();
@@ -67,14 +67,14 @@ int run_match(const MatchCli& c) {
   ro.target_gsd_m = c.map_gsd_m;
   const maps::GeoRaster map = maps::GeoRaster::open(c.map_path, ro);
 
-  dataset::CameraModel cam;
+  geo::CameraModel cam;
   if (!c.dataset_dir.empty()) {
     cam = dataset::load_dataset(c.dataset_dir).flight.camera;
   } else {
     cam.width_px = c.render_width, cam.height_px = c.render_height;
     cam.fx_px = cam.fy_px = 0.5 * cam.width_px / std::tan(geo::deg2rad(c.hfov_deg) / 2);
     cam.cx_px = (cam.width_px - 1) / 2.0, cam.cy_px = (cam.height_px - 1) / 2.0;
-    cam.q_cam_to_body = dataset::CameraModel::nadir_mount();
+    cam.q_cam_to_body = geo::CameraModel::nadir_mount();
   }
   const geo::EulerRad att{geo::deg2rad(c.roll_deg), geo::deg2rad(c.pitch_deg), geo::deg2rad(c.heading_deg)};
   const geo::LatLon position{c.lat, c.lon};

@@ -134,7 +134,7 @@ std::map<std::string, float> default_autopilot_params() {
 nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<bool>& stop) {
   validate(c);
   // --- the flight, planned exactly as `orthonav simulate` plans it ---
-  const dataset::CameraModel camera = sim::make_nadir_camera(960, 720, 60.0);
+  const geo::CameraModel camera = sim::make_nadir_camera(960, 720, 60.0);
   std::vector<sim::Waypoint> route;
   if (!c.route_file.empty()) route = sim::parse_route_file(c.route_file);
   sim::FlightSetup setup;

@@ -78,7 +78,7 @@ CameraConfig load_camera_config(const std::string& path) {
   c.model.cy_px = k[5];
   c.model.distortion = {};
   for (size_t i = 0; i < d.size(); ++i) c.model.distortion[i] = d[i];
-  c.model.q_cam_to_body = dataset::CameraModel::nadir_mount();
+  c.model.q_cam_to_body = geo::CameraModel::nadir_mount();
   const auto rpy = numbers(root["camera_to_body_rpy_deg"], "camera_to_body_rpy_deg", path);
   if (!rpy.empty()) {
     if (rpy.size() != 3) throw CameraConfigError(path + ": camera_to_body_rpy_deg must be [roll, pitch, yaw]");

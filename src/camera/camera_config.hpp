@@ -6,7 +6,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 
 namespace orthonav::camera {
 
@@ -16,7 +16,7 @@ class CameraConfigError : public std::runtime_error {
 };
 
 struct CameraConfig {
-  dataset::CameraModel model;
+  geo::CameraModel model;
   // exposure = driver time stamp + time_offset_s, or (no usable stamp) arrival - latency_s.
   double latency_s = 0.03;
   double time_offset_s = 0.0;

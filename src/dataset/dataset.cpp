@@ -35,16 +35,6 @@ void require_folder(const fs::path& dir) {
 DatasetError::DatasetError(const std::string& file, int line, int column, const std::string& problem)
     : std::runtime_error(located(file, line, column, problem)), file_(file), line_(line), column_(column) {}
 
-Eigen::Quaterniond CameraModel::nadir_mount() {
-  // Columns are the camera axes in body FRD: x -> right wing, y -> aft (image top = nose), z -> down.
-  Eigen::Matrix3d r_cam_to_body;
-  // clang-format off
-  r_cam_to_body << 0, -1, 0,
-                   1, 0, 0,
-                   0, 0, 1;
-  // clang-format on
-  return Eigen::Quaterniond(r_cam_to_body);
-}
 
 cv::Mat Dataset::load_image(const FrameRecord& frame) const {
   const fs::path file = dir / frame.image;

@@ -14,6 +14,7 @@
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
+#include "geo/camera_model.hpp"
 #include "geo/geo.hpp"
 
 namespace orthonav::dataset {
@@ -32,23 +33,10 @@ class DatasetError : public std::runtime_error {
   int line_, column_;
 };
 
-// Pinhole camera with OpenCV's distortion model (k1, k2, p1, p2, k3). Camera frame: x right,
-// y down, z along the optical axis.
-struct CameraModel {
-  int width_px = 0;
-  int height_px = 0;
-  double fx_px = 0, fy_px = 0, cx_px = 0, cy_px = 0;
-  std::array<double, 5> distortion{};  // k1, k2, p1, p2, k3
-  Eigen::Quaterniond q_cam_to_body = Eigen::Quaterniond::Identity();
-
-  // Nadir mounting: image up = aircraft nose, image right = right wing, optical axis = body down.
-  static Eigen::Quaterniond nadir_mount();
-};
-
 // flight.yaml
 struct FlightInfo {
   std::string name;
-  CameraModel camera;
+  geo::CameraModel camera;
   std::string map;                     // imagery to match against; relative paths are relative to the dataset
   std::string dem;                     // optional terrain heights (GeoTIFF/VRT), same reference as alt_m
   geo::LatLonAlt initial_fix;          // as the autopilot gives it at start (last GPS), alt above ellipsoid

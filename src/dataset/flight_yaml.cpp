@@ -85,10 +85,10 @@ class YamlReader {
   std::string file_;
 };
 
-CameraModel read_camera(const YamlReader& in, const YAML::Node& node) {
+geo::CameraModel read_camera(const YamlReader& in, const YAML::Node& node) {
   in.check_mapping(node, "camera",
                    {"width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px", "distortion", "q_cam_to_body"});
-  CameraModel camera;
+  geo::CameraModel camera;
   camera.width_px = in.positive_integer(in.required(node, "camera", "width_px"), "camera.width_px");
   camera.height_px = in.positive_integer(in.required(node, "camera", "height_px"), "camera.height_px");
   camera.fx_px = in.positive(in.required(node, "camera", "fx_px"), "camera.fx_px");
@@ -99,7 +99,7 @@ CameraModel read_camera(const YamlReader& in, const YAML::Node& node) {
     const std::vector<double> k = in.numbers(node["distortion"], "camera.distortion [k1, k2, p1, p2, k3]", 5);
     std::copy(k.begin(), k.end(), camera.distortion.begin());
   }
-  camera.q_cam_to_body = CameraModel::nadir_mount();
+  camera.q_cam_to_body = geo::CameraModel::nadir_mount();
   if (const YAML::Node q_node = node["q_cam_to_body"]; q_node && !q_node.IsNull()) {
     const std::vector<double> q = in.numbers(q_node, "camera.q_cam_to_body [w, x, y, z]", 4);
     camera.q_cam_to_body = Eigen::Quaterniond(q[0], q[1], q[2], q[3]);
@@ -196,7 +196,7 @@ FlightInfo read_flight_yaml(const fs::path& file) {
 }  // namespace detail
 
 void write_flight_yaml(const fs::path& file, const FlightInfo& flight) {
-  const CameraModel& c = flight.camera;
+  const geo::CameraModel& c = flight.camera;
   const Eigen::Quaterniond& q = c.q_cam_to_body;
   std::string yaml = "# orthonav flight description (docs/replay_format.md)\n";
   yaml += "name: " + quoted(flight.name) + "\n";

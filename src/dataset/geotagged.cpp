@@ -57,8 +57,8 @@ std::optional<PhotoSize> photo_size(const fs::path& file, const exif::Tags& tags
 }
 
 // Pinhole intrinsics of the decoded image, which may be downscaled from what EXIF describes.
-CameraModel camera_from_exif(const exif::Tags& tags, const PhotoSize& size, std::string& how) {
-  CameraModel camera;
+geo::CameraModel camera_from_exif(const exif::Tags& tags, const PhotoSize& size, std::string& how) {
+  geo::CameraModel camera;
   camera.width_px = size.decoded.width;
   camera.height_px = size.decoded.height;
   const auto focal_mm = tags.rational(EXIF_IFD_EXIF, EXIF_TAG_FOCAL_LENGTH);
@@ -96,7 +96,7 @@ CameraModel camera_from_exif(const exif::Tags& tags, const PhotoSize& size, std:
   camera.fy_px = camera.fx_px;  // square pixels
   camera.cx_px = (camera.width_px - 1.0) / 2.0;
   camera.cy_px = (camera.height_px - 1.0) / 2.0;
-  camera.q_cam_to_body = CameraModel::nadir_mount();
+  camera.q_cam_to_body = geo::CameraModel::nadir_mount();
   return camera;
 }
 
@@ -120,7 +120,7 @@ GeotaggedFlight read_geotagged_folder(const fs::path& dir) {
   SkipCounts skipped;
   std::optional<cv::Size> size_px;
   std::string focal_note;
-  CameraModel camera;
+  geo::CameraModel camera;
   for (const fs::path& file : jpeg_files(dir)) {
     const exif::Tags tags = exif::Tags::read(file);
     const auto position = exif::gps_position(tags);

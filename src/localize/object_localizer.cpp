@@ -25,8 +25,8 @@ bool finite(const AircraftState& a) {
 
 }  // namespace
 
-dataset::CameraModel gimballed_camera(const dataset::CameraModel& intrinsics, const Gimbal& g) {
-  dataset::CameraModel c = intrinsics;
+geo::CameraModel gimballed_camera(const geo::CameraModel& intrinsics, const Gimbal& g) {
+  geo::CameraModel c = intrinsics;
   const double zoom = std::isfinite(g.zoom) && g.zoom > 0 ? g.zoom : 1.0;
   c.fx_px *= zoom;
   c.fy_px *= zoom;
@@ -35,11 +35,11 @@ dataset::CameraModel gimballed_camera(const dataset::CameraModel& intrinsics, co
   const double pan = geo::deg2rad(g.pan_deg), up = geo::deg2rad(90.0 - g.tilt_deg);
   const Eigen::Quaterniond q_pan(Eigen::AngleAxisd(pan, Eigen::Vector3d::UnitZ()));
   const Eigen::Quaterniond q_tilt(Eigen::AngleAxisd(up, Eigen::Vector3d::UnitY()));
-  c.q_cam_to_body = (q_pan * q_tilt * dataset::CameraModel::nadir_mount()).normalized();
+  c.q_cam_to_body = (q_pan * q_tilt * geo::CameraModel::nadir_mount()).normalized();
   return c;
 }
 
-Eigen::Vector3d pixel_ray_ned(const dataset::CameraModel& camera, const cv::Point2d& pixel, const Eigen::Matrix3d& r_body_to_ned) {
+Eigen::Vector3d pixel_ray_ned(const geo::CameraModel& camera, const cv::Point2d& pixel, const Eigen::Matrix3d& r_body_to_ned) {
   const cv::Mat k = (cv::Mat_<double>(3, 3) << camera.fx_px, 0, camera.cx_px, 0, camera.fy_px, camera.cy_px, 0, 0, 1);
   const cv::Mat dist(1, 5, CV_64F, const_cast<double*>(camera.distortion.data()));
   std::vector<cv::Point2d> in{pixel}, out;
@@ -48,7 +48,7 @@ Eigen::Vector3d pixel_ray_ned(const dataset::CameraModel& camera, const cv::Poin
   return r_body_to_ned * (camera.q_cam_to_body.toRotationMatrix() * ray_cam.normalized());
 }
 
-GroundPoint localize_pixel(const dataset::CameraModel& camera, const cv::Point2d& pixel, const AircraftState& a,
+GroundPoint localize_pixel(const geo::CameraModel& camera, const cv::Point2d& pixel, const AircraftState& a,
                            const TerrainFn& terrain, double flat_ground_alt_m, const LocalizeOptions& o) {
   GroundPoint g;
   if (!finite(a) || !std::isfinite(pixel.x) || !std::isfinite(pixel.y) || !(camera.fx_px > 0) || !(camera.fy_px > 0)) {

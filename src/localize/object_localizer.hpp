@@ -11,7 +11,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "geo/attitude.hpp"
 #include "geo/geo.hpp"
 
@@ -25,7 +25,7 @@ struct Gimbal {
   double zoom = 1.0;
 };
 // The camera model with the gimbal's mounting and zoom applied (intrinsics at zoom 1 in).
-dataset::CameraModel gimballed_camera(const dataset::CameraModel& intrinsics, const Gimbal& g);
+geo::CameraModel gimballed_camera(const geo::CameraModel& intrinsics, const Gimbal& g);
 
 struct AircraftState {
   geo::LatLonAlt position;                                    // alt: same reference as the terrain
@@ -56,10 +56,10 @@ struct GroundPoint {
 };
 
 // `terrain` may be empty: flat ground at flat_ground_alt_m. Never throws.
-GroundPoint localize_pixel(const dataset::CameraModel& camera, const cv::Point2d& pixel, const AircraftState& aircraft,
+GroundPoint localize_pixel(const geo::CameraModel& camera, const cv::Point2d& pixel, const AircraftState& aircraft,
                            const TerrainFn& terrain, double flat_ground_alt_m, const LocalizeOptions& options = {});
 
 // The ray's direction in NED for a (distorted) pixel: exposed for the Jacobian tests.
-Eigen::Vector3d pixel_ray_ned(const dataset::CameraModel& camera, const cv::Point2d& pixel, const Eigen::Matrix3d& r_body_to_ned);
+Eigen::Vector3d pixel_ray_ned(const geo::CameraModel& camera, const cv::Point2d& pixel, const Eigen::Matrix3d& r_body_to_ned);
 
 }  // namespace orthonav::localize

@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "estimation/eskf_estimator.hpp"
 #include "estimation/heading_offset.hpp"
 #include "maps/dem.hpp"
@@ -46,7 +46,7 @@ struct WeakVoteOptions {
 };
 
 struct PipelineConfig {
-  dataset::CameraModel camera;
+  geo::CameraModel camera;
   double ground_elevation_m = 0.0;   // flat terrain under the flight (same reference as altitudes)
   // Terrain heights: when given, the height above ground is the altitude minus the DEM under the
   // predicted position (ground_elevation_m where the DEM has no height).

@@ -10,7 +10,7 @@
 
 namespace orthonav::service {
 
-Recorder::Recorder(std::filesystem::path dir, dataset::CameraModel camera, std::string map, std::string dem,
+Recorder::Recorder(std::filesystem::path dir, geo::CameraModel camera, std::string map, std::string dem,
                    double ground_elevation_m)
     : dir_(std::move(dir)) {
   std::error_code ec;

@@ -19,7 +19,7 @@ namespace orthonav::service {
 class Recorder {
  public:
   // Creates DIR/frames; throws std::runtime_error when it cannot.
-  Recorder(std::filesystem::path dir, dataset::CameraModel camera, std::string map, std::string dem,
+  Recorder(std::filesystem::path dir, geo::CameraModel camera, std::string map, std::string dem,
            double ground_elevation_m);
   void imu(const dataset::ImuSample& s);                     // nav thread
   void frame(const dataset::FrameRecord& r, const cv::Mat& image);  // nav thread

@@ -217,7 +217,7 @@ nlohmann::json Service::localize(const api::LocalizeRequest& r) {
     off_sigma = heading_offset_sigma_now_rad_;
   }
   if (!att || now - att->t_s > 1.0) throw std::invalid_argument("no recent attitude from the autopilot");
-  dataset::CameraModel cam = camera_cfg_.model;
+  geo::CameraModel cam = camera_cfg_.model;
   if (r.camera == "ai") {
     if (!ai_camera_) throw std::invalid_argument("no AI camera configured (give --ai-camera-config)");
     cam = localize::gimballed_camera(*ai_camera_, {r.pan_deg, r.tilt_deg, r.zoom});

@@ -184,7 +184,7 @@ class Service {
   std::optional<fc::AttitudeSample> att_now_;
   double heading_offset_now_rad_ = 0.0, heading_offset_sigma_now_rad_ = 0.02;
   std::shared_ptr<const maps::Dem> dem_;
-  std::optional<dataset::CameraModel> ai_camera_;
+  std::optional<geo::CameraModel> ai_camera_;
   void start_api();
   std::unique_ptr<api::HttpApi> api_;
   std::string api_note_ = "off";

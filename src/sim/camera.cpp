@@ -7,11 +7,11 @@
 
 namespace orthonav::sim {
 
-dataset::CameraModel make_nadir_camera(int width_px, int height_px, double hfov_deg,
+geo::CameraModel make_nadir_camera(int width_px, int height_px, double hfov_deg,
                                        const std::array<double, 5>& distortion) {
   if (width_px < 16 || height_px < 16) throw SimError("camera image must be at least 16x16 pixels");
   if (!(hfov_deg > 5.0 && hfov_deg < 150.0)) throw SimError("camera horizontal field of view must be in (5, 150) degrees");
-  dataset::CameraModel c;
+  geo::CameraModel c;
   c.width_px = width_px;
   c.height_px = height_px;
   c.fx_px = 0.5 * width_px / std::tan(0.5 * hfov_deg * kDegToRad);
@@ -19,16 +19,16 @@ dataset::CameraModel make_nadir_camera(int width_px, int height_px, double hfov_
   c.cx_px = 0.5 * (width_px - 1);
   c.cy_px = 0.5 * (height_px - 1);
   c.distortion = distortion;
-  c.q_cam_to_body = dataset::CameraModel::nadir_mount();
+  c.q_cam_to_body = geo::CameraModel::nadir_mount();
   return c;
 }
 
-CameraPose camera_pose(const dataset::CameraModel& camera, const Eigen::Vector3d& p_ned_m,
+CameraPose camera_pose(const geo::CameraModel& camera, const Eigen::Vector3d& p_ned_m,
                        const Eigen::Quaterniond& q_body_to_ned) {
   return {p_ned_m, (q_body_to_ned * camera.q_cam_to_body).normalized()};
 }
 
-Eigen::Vector2d distort_normalized(const dataset::CameraModel& camera, const Eigen::Vector2d& xy) {
+Eigen::Vector2d distort_normalized(const geo::CameraModel& camera, const Eigen::Vector2d& xy) {
   const auto& d = camera.distortion;
   const double x = xy.x(), y = xy.y();
   const double r2 = x * x + y * y;
@@ -37,7 +37,7 @@ Eigen::Vector2d distort_normalized(const dataset::CameraModel& camera, const Eig
           y * radial + d[2] * (r2 + 2.0 * y * y) + 2.0 * d[3] * x * y};
 }
 
-Eigen::Vector2d undistort_normalized(const dataset::CameraModel& camera, const Eigen::Vector2d& xy_distorted) {
+Eigen::Vector2d undistort_normalized(const geo::CameraModel& camera, const Eigen::Vector2d& xy_distorted) {
   // Newton iterations with a numeric Jacobian; the distortion is mild so this converges in a few.
   Eigen::Vector2d xy = xy_distorted;
   for (int it = 0; it < 20; ++it) {
@@ -52,7 +52,7 @@ Eigen::Vector2d undistort_normalized(const dataset::CameraModel& camera, const E
   return xy;
 }
 
-std::optional<Eigen::Vector2d> project(const dataset::CameraModel& camera, const CameraPose& pose,
+std::optional<Eigen::Vector2d> project(const geo::CameraModel& camera, const CameraPose& pose,
                                        const Eigen::Vector3d& p_ned_m) {
   const Eigen::Vector3d x_cam = pose.q_cam_to_ned.conjugate() * (p_ned_m - pose.p_ned_m);
   if (x_cam.z() <= 1e-9) return std::nullopt;
@@ -60,7 +60,7 @@ std::optional<Eigen::Vector2d> project(const dataset::CameraModel& camera, const
   return Eigen::Vector2d(camera.fx_px * d.x() + camera.cx_px, camera.fy_px * d.y() + camera.cy_px);
 }
 
-std::optional<Eigen::Vector3d> ground_point(const dataset::CameraModel& camera, const CameraPose& pose,
+std::optional<Eigen::Vector3d> ground_point(const geo::CameraModel& camera, const CameraPose& pose,
                                             const Eigen::Vector2d& pixel, double ground_down_m) {
   const Eigen::Vector2d xy_d((pixel.x() - camera.cx_px) / camera.fx_px, (pixel.y() - camera.cy_px) / camera.fy_px);
   const Eigen::Vector2d xy = undistort_normalized(camera, xy_d);
@@ -70,7 +70,7 @@ std::optional<Eigen::Vector3d> ground_point(const dataset::CameraModel& camera, 
   return pose.p_ned_m + ray_ned * (height / ray_ned.z());
 }
 
-std::vector<Eigen::Vector2d> footprint_probe_pixels(const dataset::CameraModel& camera, int per_side) {
+std::vector<Eigen::Vector2d> footprint_probe_pixels(const geo::CameraModel& camera, int per_side) {
   std::vector<Eigen::Vector2d> px;
   const double w = camera.width_px - 1, h = camera.height_px - 1;
   for (int i = 0; i <= per_side; ++i) {

@@ -10,7 +10,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 
 namespace orthonav::sim {
 
@@ -18,8 +18,8 @@ namespace orthonav::sim {
 inline constexpr std::array<double, 5> kDefaultDistortion{-0.05, 0.01, 0.0004, -0.0003, 0.0};
 
 // fx = fy from the horizontal field of view; principal point at the image centre ((w-1)/2, (h-1)/2)
-// in OpenCV's pixel-centre convention; mounted with dataset::CameraModel::nadir_mount().
-dataset::CameraModel make_nadir_camera(int width_px, int height_px, double hfov_deg,
+// in OpenCV's pixel-centre convention; mounted with geo::CameraModel::nadir_mount().
+geo::CameraModel make_nadir_camera(int width_px, int height_px, double hfov_deg,
                                        const std::array<double, 5>& distortion = kDefaultDistortion);
 
 // Camera pose in the local NED frame.
@@ -29,25 +29,25 @@ struct CameraPose {
 };
 
 // The camera sits at the aircraft reference point (no lever arm).
-CameraPose camera_pose(const dataset::CameraModel& camera, const Eigen::Vector3d& p_ned_m,
+CameraPose camera_pose(const geo::CameraModel& camera, const Eigen::Vector3d& p_ned_m,
                        const Eigen::Quaterniond& q_body_to_ned);
 
 // OpenCV's distortion of normalised image coordinates (x/z, y/z).
-Eigen::Vector2d distort_normalized(const dataset::CameraModel& camera, const Eigen::Vector2d& xy);
+Eigen::Vector2d distort_normalized(const geo::CameraModel& camera, const Eigen::Vector2d& xy);
 // Inverse of distort_normalized (iterative, converged to ~1e-12).
-Eigen::Vector2d undistort_normalized(const dataset::CameraModel& camera, const Eigen::Vector2d& xy_distorted);
+Eigen::Vector2d undistort_normalized(const geo::CameraModel& camera, const Eigen::Vector2d& xy_distorted);
 
 // Pixel of a point in NED; nullopt when it is behind the camera.
-std::optional<Eigen::Vector2d> project(const dataset::CameraModel& camera, const CameraPose& pose,
+std::optional<Eigen::Vector2d> project(const geo::CameraModel& camera, const CameraPose& pose,
                                        const Eigen::Vector3d& p_ned_m);
 
 // Where the ray through pixel (u, v) meets the horizontal plane down = ground_down_m; nullopt when
 // the ray does not go down to it.
-std::optional<Eigen::Vector3d> ground_point(const dataset::CameraModel& camera, const CameraPose& pose,
+std::optional<Eigen::Vector3d> ground_point(const geo::CameraModel& camera, const CameraPose& pose,
                                             const Eigen::Vector2d& pixel, double ground_down_m);
 
 // Pixels on the image border (n per side, corners included) and an interior grid: the points the
 // coverage checks project onto the ground.
-std::vector<Eigen::Vector2d> footprint_probe_pixels(const dataset::CameraModel& camera, int per_side = 6);
+std::vector<Eigen::Vector2d> footprint_probe_pixels(const geo::CameraModel& camera, int per_side = 6);
 
 }  // namespace orthonav::sim

@@ -17,7 +17,7 @@ namespace {
 constexpr float kOutside = -1.0e6f;
 }  // namespace
 
-Renderer::Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const dataset::CameraModel& camera,
+Renderer::Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const geo::CameraModel& camera,
                    double ground_down_m, int grid_step_px)
     : source_(source), frame_(frame), camera_(camera), ground_down_m_(ground_down_m), step_(grid_step_px) {
   if (step_ < 1 || step_ > 16) throw SimError("renderer grid step must be 1..16 pixels");

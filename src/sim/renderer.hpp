@@ -8,7 +8,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "geo/geo.hpp"
 #include "maps/geo_raster.hpp"
 #include "sim/camera.hpp"
@@ -25,18 +25,18 @@ class Renderer {
  public:
   // `frame`: the local NED frame of the camera poses; the ground is the plane down = ground_down_m.
   // `grid_step_px` (<= 16) is the spacing of the exactly cast rays.
-  Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const dataset::CameraModel& camera,
+  Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const geo::CameraModel& camera,
            double ground_down_m = 0.0, int grid_step_px = 16);
 
   RenderedView render(const CameraPose& pose) const;
 
-  const dataset::CameraModel& camera() const { return camera_; }
+  const geo::CameraModel& camera() const { return camera_; }
   int pyramid_levels() const { return static_cast<int>(pyramid_.size()); }
 
  private:
   maps::GeoRaster source_;
   geo::LocalFrame frame_;
-  dataset::CameraModel camera_;
+  geo::CameraModel camera_;
   double ground_down_m_;
   int step_;
   int grid_w_, grid_h_;

@@ -246,7 +246,7 @@ FootprintCheck check_footprints(const Trajectory& trajectory, const geo::LocalFr
   return out;
 }
 
-double footprint_reach_m(const dataset::CameraModel& camera, double height_m, double bank_rad, double pitch_rad) {
+double footprint_reach_m(const geo::CameraModel& camera, double height_m, double bank_rad, double pitch_rad) {
   const CameraPose cam = camera_pose(camera, Eigen::Vector3d(0, 0, -height_m),
                                      geo::quat_from_euler({bank_rad, pitch_rad, 0.0}));
   double reach = 0.0;

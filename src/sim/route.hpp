@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "geo/geo.hpp"
 #include "maps/geo_raster.hpp"
 #include "sim/random.hpp"
@@ -69,7 +69,7 @@ struct FlightSetup {
   double ground_elevation_m = 0.0;
   double duration_s = 180.0;
   double imu_rate_hz = 200.0;
-  dataset::CameraModel camera;
+  geo::CameraModel camera;
   std::vector<double> frame_times_s;
 };
 
@@ -89,7 +89,7 @@ FootprintCheck check_footprints(const Trajectory& trajectory, const geo::LocalFr
 
 // Horizontal distance from the aircraft to the farthest ground point in view, flying level
 // (bank 0) or banked, at the given height.
-double footprint_reach_m(const dataset::CameraModel& camera, double height_m, double bank_rad, double pitch_rad);
+double footprint_reach_m(const geo::CameraModel& camera, double height_m, double bank_rad, double pitch_rad);
 
 struct PlannedRoute {
   std::vector<Waypoint> route;

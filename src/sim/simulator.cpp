@@ -88,7 +88,7 @@ std::string fmt(double v, int precision = 3) {
 
 SimSummary simulate(const SimConfig& c) {
   validate(c);
-  const dataset::CameraModel camera = make_nadir_camera(c.image_width_px, c.image_height_px, c.hfov_deg);
+  const geo::CameraModel camera = make_nadir_camera(c.image_width_px, c.image_height_px, c.hfov_deg);
   const std::string render_path = c.render_from_path.empty() ? c.map_path : c.render_from_path;
 
   // Route file first: its altitudes set the finest ground resolution the camera will see.

@@ -6,7 +6,7 @@ add_library(orthonav_vision camera_geometry.cpp structure.cpp cpu_matcher.cpp na
   learned_matcher.cpp synthetic_view.cpp visual_odometry.cpp keyframe_policy.cpp match_worker.cpp
   relocalization.cpp)
 target_include_directories(orthonav_vision PUBLIC ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(orthonav_vision PUBLIC orthonav_maps orthonav_dataset orthonav_geo ${OpenCV_LIBS}
+target_link_libraries(orthonav_vision PUBLIC orthonav_maps orthonav_geo ${OpenCV_LIBS}
   Threads::Threads PRIVATE orthonav_warnings)
 
 # Optional TensorRT component: only detected and flagged here; see docs/learned_matcher.md.

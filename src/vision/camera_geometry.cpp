@@ -26,7 +26,7 @@ cv::Vec2f grid_at(const cv::Mat& grid, int step, int u, int v) {
 
 }  // namespace
 
-GroundProjector::GroundProjector(const dataset::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m)
+GroundProjector::GroundProjector(const geo::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m)
     : camera_(camera), height_m_(height_agl_m) {
   valid_ = camera.width_px > 0 && camera.height_px > 0 && camera.fx_px > 0 && camera.fy_px > 0 && finite(camera.cx_px) &&
            finite(camera.cy_px) && finite(attitude.roll) && finite(attitude.pitch) && finite(attitude.yaw) &&

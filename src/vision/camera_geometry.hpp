@@ -9,7 +9,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "geo/attitude.hpp"
 
 namespace orthonav::vision {
@@ -17,14 +17,14 @@ namespace orthonav::vision {
 class GroundProjector {
  public:
   // attitude: body-to-NED (3-2-1 Euler, as the autopilot reports it). height_agl_m > 0.
-  GroundProjector(const dataset::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m);
+  GroundProjector(const geo::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m);
 
   // False for an unusable camera model, attitude or height; every query then fails.
   bool valid() const { return valid_; }
   double height_agl_m() const { return height_m_; }
   // Ground metres per pixel straight below the camera's optical centre (h / f).
   double nadir_gsd_m() const;
-  const dataset::CameraModel& camera() const { return camera_; }
+  const geo::CameraModel& camera() const { return camera_; }
 
   // Rays flatter than this (angle below the horizon) are treated as not hitting the ground, so
   // a strongly tilted frame never produces points kilometres away.
@@ -42,7 +42,7 @@ class GroundProjector {
 
  private:
   bool valid_ = false;
-  dataset::CameraModel camera_;
+  geo::CameraModel camera_;
   double height_m_ = 0.0;
   Eigen::Matrix3d r_cam_to_ned_ = Eigen::Matrix3d::Identity();
   cv::Mat k_, dist_;

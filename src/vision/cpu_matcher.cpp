@@ -84,7 +84,7 @@ double search_radius_m(const MatchRequest& request, double margin_m) {
   return 3.0 * std::sqrt(std::max(0.0, lmax)) + margin_m;
 }
 
-bool prepare_request(const MatchRequest& r, dataset::CameraModel& cam, std::string& why) {
+bool prepare_request(const MatchRequest& r, geo::CameraModel& cam, std::string& why) {
   cam = r.camera;
   if (r.image.empty() || r.image.rows < 16 || r.image.cols < 16) return why = "empty or tiny image", false;
   if (cam.width_px <= 0 || cam.height_px <= 0 || !(cam.fx_px > 0) || !(cam.fy_px > 0))
@@ -123,7 +123,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     return f;
   };
   std::string why;
-  dataset::CameraModel cam;
+  geo::CameraModel cam;
   if (!prepare_request(req, cam, why)) return finish(reject(fix, NoFixReason::kBadInput, why));
   const cv::Mat grey = to_grey8(req.image);
   if (grey.empty()) return finish(reject(fix, NoFixReason::kBadInput, "image format not usable"));

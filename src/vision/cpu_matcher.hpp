@@ -79,6 +79,6 @@ class NaiveSiftMatcher final : public SatelliteMatcher {
 
 // Shared by the backends: the intrinsics scaled to the actual image size (a frame may arrive
 // resized); false when the camera and image disagree in aspect or the request is unusable.
-bool prepare_request(const MatchRequest& request, dataset::CameraModel& camera, std::string& why);
+bool prepare_request(const MatchRequest& request, geo::CameraModel& camera, std::string& why);
 
 }  // namespace orthonav::vision

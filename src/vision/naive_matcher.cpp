@@ -25,7 +25,7 @@ SatelliteFix NaiveSiftMatcher::match(const MatchRequest& req, const maps::MapSou
   };
   try {
     std::string why;
-    dataset::CameraModel cam;
+    geo::CameraModel cam;
     if (!prepare_request(req, cam, why)) return done(NoFixReason::kBadInput, why);
     const GroundProjector proj(cam, req.attitude, req.height_agl_m);
     const cv::Mat grey = to_grey8(req.image);

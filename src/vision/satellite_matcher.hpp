@@ -9,7 +9,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "geo/attitude.hpp"
 #include "geo/geo.hpp"
 #include "maps/map_source.hpp"
@@ -19,7 +19,7 @@ namespace orthonav::vision {
 struct MatchRequest {
   double t_frame_s = 0.0;  // capture time; copied onto the result
   cv::Mat image;           // as captured (grey or BGR), distorted
-  dataset::CameraModel camera;
+  geo::CameraModel camera;
   geo::EulerRad attitude;  // body-to-NED at t_frame
   double height_agl_m = 0.0;
   // 1-sigma roll/pitch error of the autopilot attitude: shifts the nadir point by height x error,

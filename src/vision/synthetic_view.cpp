@@ -7,7 +7,7 @@
 
 namespace orthonav::vision {
 
-cv::Mat render_view(const maps::MapSource& map, const dataset::CameraModel& camera, const ViewPose& pose) {
+cv::Mat render_view(const maps::MapSource& map, const geo::CameraModel& camera, const ViewPose& pose) {
   const GroundProjector proj(camera, pose.attitude, pose.height_agl_m);
   if (!proj.valid() || !geo::is_valid(pose.position)) return {};
   double extent = 0;

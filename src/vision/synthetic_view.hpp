@@ -5,7 +5,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "geo/attitude.hpp"
 #include "geo/geo.hpp"
 #include "maps/map_source.hpp"
@@ -20,6 +20,6 @@ struct ViewPose {
 
 // BGR frame of camera.width_px x camera.height_px; black where the map has no imagery. Empty when
 // the pose or camera is unusable.
-cv::Mat render_view(const maps::MapSource& map, const dataset::CameraModel& camera, const ViewPose& pose);
+cv::Mat render_view(const maps::MapSource& map, const geo::CameraModel& camera, const ViewPose& pose);
 
 }  // namespace orthonav::vision

@@ -58,7 +58,7 @@ std::optional<cv::Point2f> coarse_shift(const cv::Mat& prev, const cv::Mat& cur,
 
 }  // namespace
 
-VisualOdometry::VisualOdometry(const dataset::CameraModel& camera, VoOptions options)
+VisualOdometry::VisualOdometry(const geo::CameraModel& camera, VoOptions options)
     : camera_(camera), o_(options), s_(std::make_shared<State>()) {}
 
 void VisualOdometry::reset() { *s_ = State{}; }
@@ -128,7 +128,7 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
     cv::Mat grey = to_grey8(frame.image);
     if (grey.empty()) return lose("unusable image", false);
     // Intrinsics follow the image if it arrives resized (same aspect).
-    dataset::CameraModel cam = camera_;
+    geo::CameraModel cam = camera_;
     if (grey.cols != cam.width_px || grey.rows != cam.height_px) {
       const double sx = double(grey.cols) / std::max(1, cam.width_px), sy = double(grey.rows) / std::max(1, cam.height_px);
       if (std::abs(sx - sy) > 0.02 * sx) return lose("image size does not match the camera model", false);

@@ -9,7 +9,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "dataset/dataset.hpp"
+#include "geo/camera_model.hpp"
 #include "geo/attitude.hpp"
 
 namespace orthonav::vision {
@@ -72,7 +72,7 @@ struct VoResult {
 
 class VisualOdometry {
  public:
-  explicit VisualOdometry(const dataset::CameraModel& camera, VoOptions options = {});
+  explicit VisualOdometry(const geo::CameraModel& camera, VoOptions options = {});
   // One frame in, the displacement since the previous frame out. Never throws.
   VoResult process(const VoFrame& frame);
   void reset();
@@ -80,7 +80,7 @@ class VisualOdometry {
 
  private:
   struct State;
-  dataset::CameraModel camera_;
+  geo::CameraModel camera_;
   VoOptions o_;
   std::shared_ptr<State> s_;
 };
