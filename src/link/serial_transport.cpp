@@ -32,7 +32,7 @@ speed_t to_speed(int baud) {
 
 bool is_supported_baud(int baud) { return to_speed(baud) != B0; }
 
-SerialTransport::SerialTransport(SerialConfig cfg) : cfg_(std::move(cfg)) {}
+SerialTransport::SerialTransport(SerialConfig cfg) : StreamTransport(false), cfg_(std::move(cfg)) {}
 
 std::string SerialTransport::describe() const {
   return "serial " + cfg_.device + " @ " + std::to_string(cfg_.baud) + (cfg_.rtscts ? " rtscts" : "");
@@ -72,29 +72,8 @@ std::string SerialTransport::open() {
   if (::tcsetattr(fd.get(), TCSANOW, &tio) != 0)
     return "cannot configure " + cfg_.device + " (8N1 @ " + std::to_string(cfg_.baud) + "): " + detail::errno_text(errno);
   ::tcflush(fd.get(), TCIOFLUSH);  // stale bytes from before we owned the port
-  fd_ = std::move(fd);
-  writer_.clear();
+  adopt(std::move(fd));
   return {};
-}
-
-void SerialTransport::close() {
-  fd_.reset();
-  writer_.clear();
-}
-
-IoResult SerialTransport::read(std::span<uint8_t> buf, int timeout_ms) {
-  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
-  return detail::poll_read(fd_.get(), buf, timeout_ms);
-}
-
-IoResult SerialTransport::write(std::span<const uint8_t> frame) {
-  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
-  return writer_.write(fd_.get(), frame);
-}
-
-IoResult SerialTransport::flush() {
-  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
-  return writer_.flush(fd_.get());
 }
 
 }  // namespace orthonav::link

@@ -5,8 +5,7 @@
 
 #include <string>
 
-#include "link/fd_util.hpp"
-#include "link/transport.hpp"
+#include "link/stream_transport.hpp"
 
 namespace orthonav::link {
 
@@ -19,22 +18,14 @@ struct SerialConfig {
 // True for the rates termios can set (57600..921600 and the common others).
 bool is_supported_baud(int baud);
 
-class SerialTransport final : public Transport {
+class SerialTransport final : public StreamTransport {
  public:
   explicit SerialTransport(SerialConfig cfg);
-  ~SerialTransport() override { close(); }
   std::string describe() const override;
   std::string open() override;
-  void close() override;
-  bool is_open() const override { return fd_.valid(); }
-  IoResult read(std::span<uint8_t> buf, int timeout_ms) override;
-  IoResult write(std::span<const uint8_t> frame) override;
-  IoResult flush() override;
 
  private:
   SerialConfig cfg_;
-  detail::UniqueFd fd_;
-  detail::StreamWriter writer_{false};
 };
 
 }  // namespace orthonav::link

@@ -11,7 +11,7 @@
 
 namespace orthonav::link {
 
-TcpTransport::TcpTransport(TcpConfig cfg) : cfg_(std::move(cfg)) {}
+TcpTransport::TcpTransport(TcpConfig cfg) : StreamTransport(true), cfg_(std::move(cfg)) {}
 
 std::string TcpTransport::describe() const {
   return (cfg_.listen ? "tcp server " : "tcp ") + cfg_.host + ":" + std::to_string(cfg_.port);
@@ -49,8 +49,7 @@ std::string TcpTransport::accept_client() {
   if (!client.valid()) return "accept on " + where + ": " + detail::errno_text(errno);
   const int one = 1;
   ::setsockopt(client.get(), IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-  fd_ = std::move(client);
-  writer_.clear();
+  adopt(std::move(client));
   return {};
 }
 
@@ -77,29 +76,8 @@ std::string TcpTransport::open() {
       return "cannot connect to " + where + ": " + detail::errno_text(r < 0 ? errno : soerr) +
              (soerr == ECONNREFUSED ? " (is the autopilot / SITL running and serving this port?)" : "");
   }
-  fd_ = std::move(fd);
-  writer_.clear();
+  adopt(std::move(fd));
   return {};
-}
-
-void TcpTransport::close() {
-  fd_.reset();
-  writer_.clear();
-}
-
-IoResult TcpTransport::read(std::span<uint8_t> buf, int timeout_ms) {
-  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
-  return detail::poll_read(fd_.get(), buf, timeout_ms);
-}
-
-IoResult TcpTransport::write(std::span<const uint8_t> frame) {
-  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
-  return writer_.write(fd_.get(), frame);
-}
-
-IoResult TcpTransport::flush() {
-  if (!fd_.valid()) return {IoStatus::kClosed, 0, "not open"};
-  return writer_.flush(fd_.get());
 }
 
 }  // namespace orthonav::link

@@ -6,7 +6,7 @@
 #include <string>
 
 #include "link/fd_util.hpp"
-#include "link/transport.hpp"
+#include "link/stream_transport.hpp"
 
 namespace orthonav::link {
 
@@ -17,24 +17,16 @@ struct TcpConfig {
   bool listen = false;            // serve host:port and take one client at a time
 };
 
-class TcpTransport final : public Transport {
+class TcpTransport final : public StreamTransport {
  public:
   explicit TcpTransport(TcpConfig cfg);
-  ~TcpTransport() override { close(); }
   std::string describe() const override;
   std::string open() override;
-  void close() override;
-  bool is_open() const override { return fd_.valid(); }
-  IoResult read(std::span<uint8_t> buf, int timeout_ms) override;
-  IoResult write(std::span<const uint8_t> frame) override;
-  IoResult flush() override;
 
  private:
   TcpConfig cfg_;
   std::string accept_client();
-  detail::UniqueFd fd_;
-  detail::UniqueFd listen_fd_;
-  detail::StreamWriter writer_{true};
+  detail::UniqueFd listen_fd_;  // serving: kept open across clients
 };
 
 }  // namespace orthonav::link

@@ -74,39 +74,17 @@ ParseStep parse_frame(std::span<const uint8_t> buf, Frame& out) {
   return {ParseResult::kFrame, frame_len};
 }
 
-void Parser::reset() {
-  counters_.garbage_bytes += end_ - start_;
-  start_ = end_ = 0;
-}
-
-std::size_t Parser::fill(std::span<const uint8_t> in) {
-  if (start_ > 0) {
-    std::memmove(buf_.data(), buf_.data() + start_, end_ - start_);
-    end_ -= start_;
-    start_ = 0;
-  }
-  const std::size_t n = std::min(in.size(), buf_.size() - end_);
-  std::memcpy(buf_.data() + end_, in.data(), n);
-  end_ += n;
-  return n;
-}
-
-void Parser::drop(std::size_t n, bool garbage) {
-  n = std::min(n, end_ - start_);
-  if (garbage) counters_.garbage_bytes += n;
-  start_ += n;
-}
+void Parser::reset() { counters_.garbage_bytes += win_.clear(); }
 
 const Frame* Parser::next() {
-  while (start_ < end_) {
+  while (!win_.empty()) {
     // Skip to the next start byte.
-    const uint8_t* b = buf_.data() + start_;
-    const uint8_t* e = buf_.data() + end_;
-    const uint8_t* m = std::find_if(b, e, [](uint8_t c) { return c == kMagicV1 || c == kMagicV2; });
-    if (m != b) drop(static_cast<std::size_t>(m - b), true);
-    if (start_ == end_) return nullptr;
+    const auto v = win_.view();
+    const auto m = std::find_if(v.begin(), v.end(), [](uint8_t c) { return c == kMagicV1 || c == kMagicV2; });
+    if (m != v.begin()) drop(static_cast<std::size_t>(m - v.begin()), true);
+    if (win_.empty()) return nullptr;
 
-    const ParseStep step = parse_frame(std::span<const uint8_t>(buf_.data() + start_, end_ - start_), frame_);
+    const ParseStep step = parse_frame(win_.view(), frame_);
     switch (step.result) {
       case ParseResult::kNeedMore:
         return nullptr;

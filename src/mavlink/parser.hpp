@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <span>
 
+#include "mavlink/byte_window.hpp"
 #include "mavlink/frame.hpp"
 
 namespace orthonav::mavlink {
@@ -50,8 +51,7 @@ class Parser {
   void push(std::span<const uint8_t> in, Sink&& sink) {
     counters_.bytes_in += in.size();
     while (!in.empty()) {
-      const std::size_t n = fill(in);
-      in = in.subspan(n);
+      in = in.subspan(win_.fill(in));
       while (const Frame* f = next()) sink(*f);
     }
   }
@@ -63,7 +63,7 @@ class Parser {
   void flush(Sink&& sink) {
     for (;;) {
       while (const Frame* f = next()) sink(*f);
-      if (start_ == end_) return;
+      if (win_.empty()) return;
       drop(1, true);
     }
   }
@@ -72,17 +72,18 @@ class Parser {
   void reset();
 
   const ParserCounters& counters() const { return counters_; }
-  std::size_t buffered() const { return end_ - start_; }
+  std::size_t buffered() const { return win_.size(); }
 
  private:
-  std::size_t fill(std::span<const uint8_t> in);
   const Frame* next();
-  void drop(std::size_t n, bool garbage);
+  void drop(std::size_t n, bool garbage) {
+    const std::size_t d = win_.drop(n);
+    if (garbage) counters_.garbage_bytes += d;
+  }
 
   // Two maximum frames: after next() has drained, less than one frame remains, so fill() always
   // has room for at least kMaxFrameLen new bytes.
-  std::array<uint8_t, 2 * kMaxFrameLen> buf_{};
-  std::size_t start_ = 0, end_ = 0;
+  ByteWindow<2 * kMaxFrameLen> win_;
   Frame frame_;
   ParserCounters counters_;
 };

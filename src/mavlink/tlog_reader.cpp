@@ -11,29 +11,10 @@ std::array<uint8_t, kTlogStampLen> tlog_stamp(uint64_t unix_us) {
   return s;
 }
 
-std::size_t TlogReader::fill(std::span<const uint8_t> in) {
-  if (start_ > 0) {
-    std::memmove(buf_.data(), buf_.data() + start_, end_ - start_);
-    end_ -= start_;
-    start_ = 0;
-  }
-  const std::size_t n = std::min(in.size(), buf_.size() - end_);
-  std::memcpy(buf_.data() + end_, in.data(), n);
-  end_ += n;
-  return n;
-}
-
-void TlogReader::drop(std::size_t n, bool garbage) {
-  n = std::min(n, end_ - start_);
-  if (garbage) counters_.garbage_bytes += n;
-  start_ += n;
-}
-
 const Frame* TlogReader::next(uint64_t& t_us) {
-  while (end_ - start_ > kTlogStampLen) {
-    const uint8_t* rec = buf_.data() + start_;
-    const std::size_t avail = end_ - start_;
-    const ParseStep step = parse_frame(std::span<const uint8_t>(rec + kTlogStampLen, avail - kTlogStampLen), frame_);
+  while (win_.size() > kTlogStampLen) {
+    const auto rec = win_.view();
+    const ParseStep step = parse_frame(rec.subspan(kTlogStampLen), frame_);
     switch (step.result) {
       case ParseResult::kNeedMore:
         return nullptr;

@@ -30,8 +30,7 @@ class TlogReader {
   void push(std::span<const uint8_t> in, Sink&& sink) {
     counters_.bytes_in += in.size();
     while (!in.empty()) {
-      const std::size_t n = fill(in);
-      in = in.subspan(n);
+      in = in.subspan(win_.fill(in));
       uint64_t t_us = 0;
       while (const Frame* f = next(t_us)) sink(t_us, *f);
     }
@@ -42,21 +41,21 @@ class TlogReader {
     for (;;) {
       uint64_t t_us = 0;
       while (const Frame* f = next(t_us)) sink(t_us, *f);
-      if (end_ - start_ <= kTlogStampLen) break;
+      if (win_.size() <= kTlogStampLen) break;
       drop(1, true);
     }
-    counters_.garbage_bytes += end_ - start_;
-    start_ = end_ = 0;
+    counters_.garbage_bytes += win_.clear();
   }
   const TlogCounters& counters() const { return counters_; }
 
  private:
-  std::size_t fill(std::span<const uint8_t> in);
   const Frame* next(uint64_t& t_us);
-  void drop(std::size_t n, bool garbage);
+  void drop(std::size_t n, bool garbage) {
+    const std::size_t d = win_.drop(n);
+    if (garbage) counters_.garbage_bytes += d;
+  }
 
-  std::array<uint8_t, 2 * (kTlogStampLen + kMaxFrameLen)> buf_{};
-  std::size_t start_ = 0, end_ = 0;
+  ByteWindow<2 * (kTlogStampLen + kMaxFrameLen)> win_;
   Frame frame_;
   TlogCounters counters_;
 };
