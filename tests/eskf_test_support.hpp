@@ -223,6 +223,16 @@ inline double nees(const Epoch& e, int offset, int size) {
   return x.dot(p.ldlt().solve(x));
 }
 
+// The filter started exactly on the flight's first truth (at the tests' origin, with its velocity and
+// attitude): for tests of the filter's mechanics rather than of its start-up.
+inline void start_at_truth(Eskf& filter, const Flight& f) {
+  InitialFix fix;
+  fix.position = {46.8, 10.2, 500.0};
+  fix.v_ned_mps = f.truth.front().v_ned_mps;
+  filter.initialize(fix);
+  filter.fuse_attitude(0.0, geo::euler_from_quat(f.truth.front().q));
+}
+
 inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filter, const RunOptions& o,
                      std::mt19937_64& rng, const ImuErrorsDrawn* bias_truth = nullptr) {
   std::normal_distribution<double> nd(0.0, 1.0);

@@ -207,11 +207,7 @@ TEST(EskfDelayed, NoHeapAllocationPerStepOrUpdate) {
   // GIVEN a filter warmed up with every kind of input
   const Flight f = generate(mixed(20.0));
   Eskf filter(matched_config());
-  InitialFix fix;
-  fix.position = {46.8, 10.2, 500.0};
-  fix.v_ned_mps = f.truth.front().v_ned_mps;
-  filter.initialize(fix);
-  filter.fuse_attitude(0.0, geo::euler_from_quat(f.truth.front().q));
+  start_at_truth(filter, f);
   filter.mark_frame(0.0);
   double last_frame = 0.0;
   long during = 0;

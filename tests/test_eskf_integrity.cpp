@@ -317,11 +317,7 @@ TEST(EskfIntegrity, BadInputIsCountedAndDroppedNeverFatal) {
 TEST(EskfIntegrity, ImuGapIsBridgedAndWidensTheCovariance) {
   const Flight f = generate(straight(20.0));
   Eskf filter(matched_config());
-  InitialFix fix;
-  fix.position = {46.8, 10.2, 500.0};
-  fix.v_ned_mps = f.truth.front().v_ned_mps;
-  filter.initialize(fix);
-  filter.fuse_attitude(0.0, geo::euler_from_quat(f.truth.front().q));
+  start_at_truth(filter, f);
   double sigma_before = 0.0, sigma_after = 0.0;
   for (const Sample& s : f.imu) {
     if (s.t_s > 8.0 && s.t_s < 10.0) continue;  // 2 s without IMU

@@ -196,11 +196,7 @@ TEST(EskfOutput, DriftBudgetForcesMatchingAt80PercentAndRecovers) {
 TEST(EskfOutput, PredictorExtrapolatesLikeTheFilter) {
   const Flight f = generate(mixed(30.0));
   Eskf filter(matched_config());
-  InitialFix fix;
-  fix.position = {46.8, 10.2, 500.0};
-  fix.v_ned_mps = f.truth.front().v_ned_mps;
-  filter.initialize(fix);
-  filter.fuse_attitude(0.0, geo::euler_from_quat(f.truth.front().q));
+  start_at_truth(filter, f);
   double worst = 0.0;
   for (size_t k = 0; k < f.imu.size(); ++k) {
     filter.on_imu(f.imu[k].t_s, f.imu[k].gyro_radps, f.imu[k].accel_mps2);
