@@ -432,7 +432,9 @@ void check_link(const ServiceConfig& cfg, const DoctorOptions& o, DoctorReport& 
                     obs.fix_position->lon_deg);
       i.detail = buf;
     } else if (cfg.init) {
-      i.detail = "--init " + value_text(static_cast<float>(cfg.init->lat_deg)) + ", " + value_text(static_cast<float>(cfg.init->lon_deg));
+      char buf[80];
+      std::snprintf(buf, sizeof buf, "--init %.6f, %.6f", cfg.init->lat_deg, cfg.init->lon_deg);  // not 3 digits
+      i.detail = buf;
     } else {
       i.verdict = Verdict::kWarn;
       i.detail = obs.best_gps_fix < 0 ? "no GPS_RAW_INT from the autopilot" : "the autopilot's GPS has no 3D fix (fix type " +
