@@ -89,9 +89,10 @@ void BM_PropagateCovarianceOnly(benchmark::State& state) {
   x.q_body_to_ned = geo::quat_from_euler({0.3, 0.05, 1.0});
   AugCov p = AugCov::Identity() * 0.1;
   const ImuNoise noise;
+  const HeadingBiasNoise heading;
   const Eigen::Vector3d g(0.01, 0.02, 0.1), a(0.1, 2.0, -9.8);
   for (auto _ : state) {
-    propagate_covariance(p, x, g, a, 1.0 / kRate, noise);
+    propagate_covariance(p, x, g, a, 1.0 / kRate, noise, heading);
     benchmark::DoNotOptimize(p.data());
   }
 }

@@ -16,7 +16,7 @@ ROOT=$(pwd)
 DATA=${ORTHONAV_SHARED_DIR:-$ROOT/../shared}/data
 OUT=${1:-build/vision-flights}
 shift || true
-BIN=$ROOT/build/bin/orthonav
+BIN=${ORTHONAV_BIN:-$ROOT/build/bin/orthonav}  # ORTHONAV_BIN: another build, for before/after figures
 [ -x "$BIN" ] || bash scripts/build.sh
 [ -d "$DATA" ] || { echo "vision_flights: $DATA not found (the shared data folder beside the repository)" >&2; exit 2; }
 mkdir -p "$OUT"

@@ -9,6 +9,7 @@
 #include <deque>
 #include <functional>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <vector>
 
@@ -169,10 +170,10 @@ inline std::vector<Sample> noisy_imu(const Flight& f, const ImuNoise& n, std::mt
 }
 
 // A config whose noise model matches what noisy_imu/the runner draw (for NEES/consistency): no
-// floors for correlated errors, because the test errors are white.
+// floors for correlated errors, because the test errors are white (the AHRS heading bias the
+// runner draws is the filter's own random-walk model).
 inline EskfConfig matched_config() {
   EskfConfig c;
-  c.attitude.yaw_floor_sigma_rad = 0.0;
   c.altitude.floor_sigma_m = 0.0;
   return c;
 }
@@ -195,6 +196,12 @@ struct RunOptions {
   geo::LatLonAlt origin{46.80, 10.20, 500.0};
   double eval_every_s = 1.0;
   double eval_offset_s = 0.0;       // first evaluation at t0 + eval_every_s + eval_offset_s
+  // The AHRS heading bias (reported yaw minus true yaw) drawn from the filter's HeadingBiasNoise:
+  // N(0, initial sigma) at the start, then its random walk; ahrs_yaw_bias_rad overrides the start.
+  bool ahrs_yaw_bias = true;
+  std::optional<double> ahrs_yaw_bias_rad;
+  double heading_every_s = 0.0;     // > 0: TEST true-heading source (the matcher's yaw: truth + noise)
+  double heading_sigma_rad = 0.5 * kDeg;
   // Optional: replaces the fix about to be fused (integrity tests). Return false to drop it.
   std::function<bool(double t, Eigen::Vector2d& z_ne, Eigen::Matrix2d& r)> sat_hook;
   // Optional: the autopilot's ATTITUDE and altitude at a frame time from another error model (the
@@ -207,6 +214,7 @@ struct RunOptions {
 
 struct Epoch {
   double t_s = 0.0;
+  double ahrs_yaw_bias_rad = 0.0;       // the true bias then
   ErrVector error = ErrVector::Zero();  // truth (-) estimate
   ErrCov p = ErrCov::Zero();
 };
@@ -248,13 +256,15 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   fix.v_ned_mps = t0.v_ned_mps + Eigen::Vector3d(nd(rng), nd(rng), nd(rng)) * o.init_sigma_v_mps;
   fix.sigma_v_mps = o.init_sigma_v_mps;
   filter.initialize(fix);
+  const HeadingBiasNoise& hb = filter.config().heading_bias;
+  double b_yaw = !o.ahrs_yaw_bias ? 0.0 : o.ahrs_yaw_bias_rad ? *o.ahrs_yaw_bias_rad : hb.initial_sigma_rad * nd(rng);
   if (o.attitude) {
     // The autopilot's attitude at start-up aligns the filter at once.
     const geo::EulerRad e = geo::euler_from_quat(t0.q);
     const EskfConfig& cfg = filter.config();
     filter.fuse_attitude(t0.t_s, {e.roll + cfg.attitude.sigma_roll_pitch_rad * nd(rng),
                                   e.pitch + cfg.attitude.sigma_roll_pitch_rad * nd(rng),
-                                  e.yaw + cfg.attitude.sigma_yaw_rad * nd(rng)});
+                                  e.yaw + b_yaw + cfg.attitude.sigma_yaw_rad * nd(rng)});
   }
   const geo::LocalFrame est_frame(fix.position);
   const Eigen::Vector3d shift = -p0_est;  // truth in the filter's frame: p_true + shift (flat approx.)
@@ -282,6 +292,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   RunResult res;
   const double frame_dt = 1.0 / o.frame_rate_hz;
   double next_frame = t0.t_s + frame_dt, next_sat = t0.t_s + o.sat_every_s, next_eval = t0.t_s + o.eval_every_s + o.eval_offset_s;
+  double next_heading = t0.t_s + o.heading_every_s;
   double last_frame = t0.t_s;
   filter.mark_frame(t0.t_s);
   for (size_t k = 0; k < imu.size(); ++k) {
@@ -305,8 +316,10 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
         truth.b_accel_mps2 = bias_truth->b_accel[k];
         truth.b_gyro_radps = bias_truth->b_gyro[k];
       }
+      truth.b_ahrs_yaw_rad = b_yaw;
       Epoch e;
       e.t_s = t;
+      e.ahrs_yaw_bias_rad = b_yaw;
       e.error = difference(truth, filter.state());
       e.p = filter.covariance();
       res.epochs.push_back(e);
@@ -319,6 +332,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
     while (next_frame < t_next && next_frame <= f.end_s()) {
       const double tf = next_frame;
       const Truth tr = f.at(tf);
+      if (o.ahrs_yaw_bias) b_yaw += hb.random_walk_rad_per_rts * std::sqrt(frame_dt) * nd(rng);
       const Eigen::Vector3d p_true = tr.p_ned_m + shift;
       const double alt_true = alt0 - p_true.z() + p_true.head<2>().squaredNorm() / (2.0 * kEarthRadiusM);
       if (o.telemetry) {
@@ -332,7 +346,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
           const geo::EulerRad e = geo::euler_from_quat(tr.q);
           filter.fuse_attitude(tf, {e.roll + c.attitude.sigma_roll_pitch_rad * nd(rng),
                                     e.pitch + c.attitude.sigma_roll_pitch_rad * nd(rng),
-                                    e.yaw + c.attitude.sigma_yaw_rad * nd(rng)});
+                                    e.yaw + b_yaw + c.attitude.sigma_yaw_rad * nd(rng)});
         }
         if (o.altitude) filter.fuse_altitude(tf, alt_true + c.altitude.sigma_m * nd(rng));
       }
@@ -347,6 +361,10 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
         }
       }
       filter.mark_frame(tf);
+      if (o.heading_every_s > 0.0 && tf + 1e-9 >= next_heading) {
+        next_heading += o.heading_every_s;
+        filter.fuse_heading(tf, geo::euler_from_quat(tr.q).yaw + o.heading_sigma_rad * nd(rng), o.heading_sigma_rad);
+      }
       if (o.sat_every_s > 0.0 && tf + 1e-9 >= next_sat) {
         next_sat += o.sat_every_s;
         if (tf >= o.sat_start_s && tf <= o.sat_stop_s) {

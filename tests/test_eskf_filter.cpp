@@ -139,26 +139,26 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
   auto band = [&](int dim) {
     return std::pair{chi2_quantile(runs * dim, 0.025) / runs, chi2_quantile(runs * dim, 0.975) / runs};
   };
-  const auto [lo15, hi15] = band(err::kSize);
+  const auto [lo_full, hi_full] = band(err::kSize);
   const auto [lo3, hi3] = band(3);
-  int in15 = 0, in3 = 0;
-  double mean15 = 0.0, mean3 = 0.0;
+  int in_full = 0, in3 = 0;
+  double mean_full = 0.0, mean3 = 0.0;
   const size_t epochs = nees_full.size();
   const double n_epochs = static_cast<double>(epochs);
   for (size_t k = 0; k < epochs; ++k) {
-    double a15 = 0.0, a3 = 0.0;
-    for (int i = 0; i < runs; ++i) a15 += nees_full[k][i] / runs, a3 += nees_pos[k][i] / runs;
-    in15 += a15 >= lo15 && a15 <= hi15;
+    double a_full = 0.0, a3 = 0.0;
+    for (int i = 0; i < runs; ++i) a_full += nees_full[k][i] / runs, a3 += nees_pos[k][i] / runs;
+    in_full += a_full >= lo_full && a_full <= hi_full;
     in3 += a3 >= lo3 && a3 <= hi3;
-    mean15 += a15 / n_epochs;
+    mean_full += a_full / n_epochs;
     mean3 += a3 / n_epochs;
   }
   std::printf("NEES (%d runs, %zu epochs): full-state mean %.2f (band %.2f-%.2f) inside %d/%zu; position mean %.2f "
               "(band %.2f-%.2f) inside %d/%zu\n",
-              runs, epochs, mean15, lo15, hi15, in15, epochs, mean3, lo3, hi3, in3, epochs);
+              runs, epochs, mean_full, lo_full, hi_full, in_full, epochs, mean3, lo3, hi3, in3, epochs);
   // THEN it lies inside the band at (nearly) every epoch: 95 % bands, so ~5 % may fall out by chance
-  EXPECT_GE(in15, 0.85 * n_epochs);
+  EXPECT_GE(in_full, 0.85 * n_epochs);
   EXPECT_GE(in3, 0.85 * n_epochs);
-  EXPECT_GT(mean15, lo15);
-  EXPECT_LT(mean15, hi15);
+  EXPECT_GT(mean_full, lo_full);
+  EXPECT_LT(mean_full, hi_full);
 }

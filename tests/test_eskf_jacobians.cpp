@@ -22,6 +22,7 @@ NominalState sample_state(std::mt19937_64& rng) {
   x.q_body_to_ned = geo::quat_from_euler({0.5 * u(rng), 0.2 * u(rng), 3.0 * u(rng)});
   x.b_accel_mps2 = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1;
   x.b_gyro_radps = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.002;
+  x.b_ahrs_yaw_rad = 0.05 * u(rng);
   return x;
 }
 
@@ -77,6 +78,7 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   // Sigma = density^2 / dt (a held white sample), plus the bias random walks.
   std::mt19937_64 rng(11);
   const ImuNoise n;
+  const HeadingBiasNoise hn;
   const NominalState x = sample_state(rng);
   const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
   const double dt = 0.005;
@@ -96,7 +98,8 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   ErrCov expected = jac * var.asDiagonal() * jac.transpose();
   expected.block<3, 3>(9, 9) += std::pow(n.accel_bias_random_walk_mps2_per_rts, 2) * dt * Eigen::Matrix3d::Identity();
   expected.block<3, 3>(12, 12) += std::pow(n.gyro_bias_random_walk_radps_per_rts, 2) * dt * Eigen::Matrix3d::Identity();
-  const ErrCov q = process_noise(n, dt);
+  expected(15, 15) += std::pow(hn.random_walk_rad_per_rts, 2) * dt;
+  const ErrCov q = process_noise(n, hn, dt);
   // Relative agreement; the O(|w dt|^2) left-Jacobian term in the gyro block is below 1e-4.
   EXPECT_LT((q - expected).norm(), 1e-4 * q.norm());
   // Positive semi-definite (the p-v block is exactly rank 3: one held sample drives both).
@@ -107,6 +110,7 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
 TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
   std::mt19937_64 rng(3);
   const ImuNoise n;
+  const HeadingBiasNoise hn;
   for (int trial = 0; trial < 10; ++trial) {
     const NominalState x = sample_state(rng);
     const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
@@ -114,9 +118,9 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
     AugCov f = AugCov::Identity();
     f.topLeftCorner<err::kSize, err::kSize>() = error_transition(x, g, a, 0.005);
     AugCov expected = f * p0 * f.transpose();
-    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, 0.005);
+    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, 0.005);
     AugCov p = p0;
-    propagate_covariance(p, x, g, a, 0.005, n);
+    propagate_covariance(p, x, g, a, 0.005, n, hn);
     EXPECT_LT((p - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
   }
 }
@@ -159,6 +163,38 @@ TEST(EskfJacobian, AttitudeModel) {
   NominalState up;
   up.q_body_to_ned = geo::quat_from_euler({0.0, 1.5, 0.0});
   EXPECT_FALSE(attitude_model(up, {0.0, 1.5, 0.0}, Eigen::Vector3d::Ones()).ok);
+}
+
+TEST(EskfJacobian, AttitudeModelSeesTheHeadingBiasInYawOnly) {
+  // The AHRS reports true yaw + b_yaw: d(yaw)/d(db_yaw) = 1, roll and pitch do not depend on it.
+  std::mt19937_64 rng(23);
+  const NominalState x = sample_state(rng);
+  const Linearized<3> lin = attitude_model(x, {0.0, 0.0, 0.0}, Eigen::Vector3d::Ones());
+  ASSERT_TRUE(lin.ok);
+  EXPECT_EQ(lin.h(0, err::kBy.offset), 0.0);
+  EXPECT_EQ(lin.h(1, err::kBy.offset), 0.0);
+  EXPECT_EQ(lin.h(2, err::kBy.offset), 1.0);
+  NominalState biased = x;
+  biased.b_ahrs_yaw_rad += 0.03;
+  EXPECT_NEAR(geo::wrap_pi(attitude_h(biased)(2) - attitude_h(x)(2)), 0.03, 1e-12);
+}
+
+TEST(EskfJacobian, HeadingModelIsTheTrueYaw) {
+  std::mt19937_64 rng(29);
+  for (int trial = 0; trial < 20; ++trial) {
+    const NominalState x = sample_state(rng);
+    const Linearized<1> lin = heading_model(x, heading_h(x) + 0.01, 0.005);
+    ASSERT_TRUE(lin.ok);
+    EXPECT_NEAR(lin.y(0), 0.01, 1e-12);
+    EXPECT_EQ(lin.h(0, err::kBy.offset), 0.0);  // the matcher's yaw is not the AHRS's
+    EXPECT_NEAR(lin.r(0, 0), 0.005 * 0.005, 1e-15);
+    expect_jacobian<1>(x, Clones{}, lin.h,
+                       [](const NominalState& s, const Clones&) { return Eigen::Matrix<double, 1, 1>(heading_h(s)); },
+                       1e-6, "heading");
+  }
+  NominalState up;
+  up.q_body_to_ned = geo::quat_from_euler({0.0, 1.5, 0.0});
+  EXPECT_FALSE(heading_model(up, 0.0, 0.01).ok);
 }
 
 TEST(EskfJacobian, AttitudeInnovationWrapsAcrossPi) {

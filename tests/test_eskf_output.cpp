@@ -269,7 +269,7 @@ TEST(EskfOutput, AdapterServesTheEstimatorInterface) {
       const geo::EulerRad eu = geo::euler_from_quat(tr.q);
       e.on_attitude({t, eu.roll, eu.pitch, eu.yaw});
       e.on_altitude({t, 500.0 - tr.p_ned_m.z()});
-      e.on_frame({t, cv::Mat()});
+      e.on_camera_frame(t);
       if (last_frame >= 0.0) {
         VoDisplacement vo;
         vo.t0_s = last_frame;

@@ -6,7 +6,12 @@
 
 #include <filesystem>
 
+#include <cmath>
+
+#include "dataset/dataset.hpp"
+#include "maps/tiled_map.hpp"
 #include "replay/replay.hpp"
+#include "score/score.hpp"
 #include "sim/simulator.hpp"
 
 namespace fs = std::filesystem;
@@ -46,4 +51,71 @@ TEST(PipelineFlight, ReanchorsAfterEveryBlankSpanAndStaysWithin20m) {
   EXPECT_EQ(f.reanchored, f.searches);  // ...and every search ended in a fix
   EXPECT_GE(s.calib_2x, 0.85);          // the reported accuracy is not wildly optimistic
   fs::remove_all(dir);
+}
+
+namespace {
+
+struct BiasFlight {
+  score::Score score;
+  replay::FixSummary fixes;
+  double heading_offset_deg = 0.0;
+  double true_bias_deg = 0.0;
+};
+
+// The same 90 s flight with the autopilot's heading off by `bias_deg` at start (its slow wander on top).
+BiasFlight fly_with_ahrs_bias(double bias_deg) {
+  const fs::path dir = fs::temp_directory_path() /
+                       ("orthonav_bias_flight_" + std::to_string(::getpid()) + "_" + std::to_string(int(bias_deg)));
+  sim::SimConfig cfg;
+  cfg.map_path = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
+  cfg.route_file = std::string(ORTHONAV_SOURCE_DIR) + "/data/demo_route.csv";
+  cfg.seed = 29;
+  cfg.duration_s = 90.0;
+  cfg.altitude_agl_m = 400.0;
+  cfg.ground_elevation_m = 1650.0;
+  cfg.image_width_px = 640;
+  cfg.image_height_px = 480;
+  cfg.blank_spans_s = {{40.0, 50.0}};
+  cfg.ahrs_yaw_bias_deg = bias_deg;
+  cfg.out_dir = dir / "dataset";
+  sim::simulate(cfg);
+  const dataset::Dataset ds = dataset::load_dataset(dir / "dataset");
+  auto nav = replay::make_pipeline(ds, maps::open_tiled_map(ds.map_path().string()));
+  const replay::RunResult run = replay::run(ds, *nav);
+  BiasFlight out;
+  out.heading_offset_deg = nav->heading_offset_rad() * 180.0 / 3.14159265358979323846;
+  // Truth only now, after the pipeline is done: the autopilot's yaw minus the true yaw at the end.
+  const auto truth = dataset::load_truth(dir / "dataset");
+  out.score = score::compute_score(run.estimates, truth, run.timings);
+  const auto& last = ds.frames.back();
+  const auto& t = truth.back();
+  out.true_bias_deg = std::remainder(*last.yaw_deg - *t.yaw_deg, 360.0);
+  int searches = 0, reanchored = 0;
+  for (const auto& s : nav->searches()) searches++, reanchored += !std::isnan(s.reanchored_s);
+  out.fixes.searches = searches;
+  out.fixes.reanchored = reanchored;
+  out.fixes.fixes = static_cast<int>(nav->stats().matches_ok);
+  fs::remove_all(dir);
+  return out;
+}
+
+}  // namespace
+
+TEST(PipelineFlight, AFiveDegreeAutopilotHeadingBiasReanchorsAsWellAsNone) {
+  // GIVEN the same flight with an autopilot heading bias of 0 and of 5 deg
+  const BiasFlight none = fly_with_ahrs_bias(0.0), five = fly_with_ahrs_bias(5.0);
+  for (const auto* f : {&none, &five})
+    std::printf("[bias] true bias at the end %.2f deg, estimated %.2f deg; within 20 m %.1f %%, median %.1f m, max "
+                "%.1f m; fixes %d, searches %d re-anchored %d\n",
+                f->true_bias_deg, f->heading_offset_deg, 100 * f->score.within_20m, f->score.median_m, f->score.max_m,
+                f->fixes.fixes, f->fixes.searches, f->fixes.reanchored);
+  // THEN the filter learns the bias from the matcher's headings...
+  EXPECT_NEAR(five.heading_offset_deg, five.true_bias_deg, 1.0);
+  EXPECT_NEAR(none.heading_offset_deg, none.true_bias_deg, 1.0);
+  // ...and the biased flight re-anchors after the cloud span and holds its accuracy as the unbiased one does
+  EXPECT_EQ(five.fixes.reanchored, five.fixes.searches);
+  EXPECT_GE(five.fixes.searches, 1);
+  EXPECT_GE(five.score.within_20m, none.score.within_20m - 0.02);
+  EXPECT_LE(five.score.median_m, none.score.median_m + 1.0);
+  EXPECT_GE(five.fixes.fixes, 0.8 * none.fixes.fixes);
 }

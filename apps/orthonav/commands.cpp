@@ -91,6 +91,9 @@ void add_sim_options(CLI::App* cmd, sim::SimConfig& cfg, std::vector<std::string
   cmd->add_option("--wind-mps", cfg.wind_speed_mps, "wind speed")->check(CLI::Range(0.0, 25.0));
   cmd->add_option("--wind-from-deg", cfg.wind_from_deg, "direction the wind blows from");
   cmd->add_option("--ground-elevation-m", cfg.ground_elevation_m, "flat terrain height");
+  cmd->add_option("--ahrs-yaw-bias-deg", cfg.ahrs_yaw_bias_deg,
+                  "the autopilot's heading error at start (default: drawn, 2 deg sigma)")
+      ->check(CLI::Range(-30.0, 30.0));
 }
 
 sim::SimConfig demo_sim_config(const fs::path& out) {

@@ -15,6 +15,7 @@ const char* to_string(AidKind kind) {
     case AidKind::kVisualOdometry: return "vo";
     case AidKind::kSatellite: return "sat";
     case AidKind::kHint: return "hint";
+    case AidKind::kHeading: return "heading";
     case AidKind::kCount: break;
   }
   return "?";

@@ -1,5 +1,5 @@
 // Aid-source bookkeeping, identical for every measurement the ESKF fuses (attitude, altitude, VO,
-// satellite fix, operator hint, start-up fix): last observation, noise, innovation, innovation
+// satellite fix, operator hint, start-up fix, the matcher's heading): last observation, noise, innovation, innovation
 // variance, test ratio, fused/rejected, times and counts, the bounded adaptive noise scale, and a
 // small start/active/timeout state machine. No filter maths here: the filter reports outcomes.
 #pragma once
@@ -12,7 +12,7 @@
 
 namespace orthonav::estimation::eskf {
 
-enum class AidKind : uint8_t { kStartupFix, kAttitude, kAltitude, kVisualOdometry, kSatellite, kHint, kCount };
+enum class AidKind : uint8_t { kStartupFix, kAttitude, kAltitude, kVisualOdometry, kSatellite, kHint, kHeading, kCount };
 inline constexpr int kAidCount = static_cast<int>(AidKind::kCount);
 const char* to_string(AidKind kind);
 

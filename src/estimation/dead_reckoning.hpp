@@ -27,7 +27,7 @@ class DeadReckoningEstimator final : public Estimator {
   void on_imu(const ImuInput& imu) override;
   void on_attitude(const AttitudeInput& att) override;
   void on_altitude(const AltitudeInput& alt) override;
-  void on_frame(const FrameInput&) override {}
+  void on_camera_frame(double) override {}
   NavEstimate estimate_at(double t_s) const override;
 
   long dropped_inputs() const { return dropped_; }

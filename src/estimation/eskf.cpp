@@ -50,8 +50,8 @@ bool sanitize_cov2(Eigen::Matrix2d& r, double min_sigma_m) {
   return true;
 }
 
-// Noise variance for a scalar measurement whose error has a part that does not average out (an
-// AHRS heading offset, baro drift): never let the posterior variance of the observed quantity go
+// Noise variance for a scalar measurement whose error has a part that does not average out (baro
+// drift, a map's registration error): never let the posterior variance of the observed quantity go
 // below floor^2. Deweighting the measurement keeps every correlation consistent (adding variance
 // afterwards would turn a constant error into fresh white noise).
 double floor_noise(double prior_var, double r_var, double floor_sigma) {
@@ -74,6 +74,7 @@ Eskf::Eskf(EskfConfig config) : config_(config), predictor_(config.output) {
   thresholds_[static_cast<int>(AidKind::kVisualOdometry)] = make_thresholds(config_.vo.aid, 2);
   thresholds_[static_cast<int>(AidKind::kSatellite)] = make_thresholds(config_.sat.aid, 2);
   thresholds_[static_cast<int>(AidKind::kHint)] = make_thresholds(config_.hint.aid, 2);
+  thresholds_[static_cast<int>(AidKind::kHeading)] = make_thresholds(config_.heading.aid, 1);
   reanchor_threshold_ = chi2_quantile(2.0 * (std::max(2, config_.integrity.reanchor_consistent_fixes) - 1),
                                       config_.integrity.reanchor_consistency_probability);
   events_.resize(kEventCapacity);
@@ -94,6 +95,7 @@ const AidSourceConfig& Eskf::aid_config(AidKind k) const {
     case AidKind::kAltitude: return config_.altitude.aid;
     case AidKind::kVisualOdometry: return config_.vo.aid;
     case AidKind::kHint: return config_.hint.aid;
+    case AidKind::kHeading: return config_.heading.aid;
     case AidKind::kStartupFix:
     case AidKind::kSatellite:
     case AidKind::kCount: break;
@@ -129,6 +131,13 @@ void Eskf::initialize(const InitialFix& fix) {
   d.segment<3>(err::kTheta.offset) << rp * rp, rp * rp, 3.0 * 3.0;
   d.segment<3>(err::kBa.offset).setConstant(ba * ba);
   d.segment<3>(err::kBg.offset).setConstant(bg * bg);
+  double by_sigma = config_.heading_bias.initial_sigma_rad;
+  if (fix.ahrs_yaw_bias_rad && std::isfinite(*fix.ahrs_yaw_bias_rad) && std::abs(*fix.ahrs_yaw_bias_rad) < 0.5) {
+    core_.x.b_ahrs_yaw_rad = *fix.ahrs_yaw_bias_rad;
+    if (fix.ahrs_yaw_bias_sigma_rad && *fix.ahrs_yaw_bias_sigma_rad > 0.0 && *fix.ahrs_yaw_bias_sigma_rad < by_sigma)
+      by_sigma = *fix.ahrs_yaw_bias_sigma_rad;
+  }
+  d(err::kBy.offset) = by_sigma * by_sigma;
   core_.p = d.asDiagonal();
   AidSourceStatus& s = core_.aid[static_cast<int>(AidKind::kStartupFix)];
   aid_on_received(s, fix.t_s);
@@ -175,11 +184,11 @@ void Eskf::step(Core& c, const ImuRecord& next) const {
   if (dt > 0.0) {
     if (c.aligned && c.imu.has_sample && dt <= config_.max_imu_step_s) {
       // Covariance first: F is evaluated at the state before the step.
-      propagate_covariance(c.p, c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt, config_.imu);
+      propagate_covariance(c.p, c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt, config_.imu, config_.heading_bias);
       c.x = propagate_nominal(c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt);
     } else {
       c.x = propagate_gap_nominal(c.x, dt);
-      propagate_gap_covariance(c.p, dt, config_.gap);
+      propagate_gap_covariance(c.p, dt, config_.gap, config_.heading_bias);
     }
   }
   c.t_s = next.t_s;
@@ -406,6 +415,25 @@ FusionOutcome Eskf::fuse_hint(double t_s, const geo::LatLon& position, double si
   return submit(r);
 }
 
+FusionOutcome Eskf::fuse_heading(double t_s, double yaw_rad, double sigma_rad) {
+  if (!std::isfinite(t_s) || !std::isfinite(yaw_rad) || std::abs(yaw_rad) > 4.0 * std::numbers::pi ||
+      !std::isfinite(sigma_rad) || !(sigma_rad > 0.0) || sigma_rad > 0.5) {
+    ++counters_.inputs_dropped;
+    return FusionOutcome::kRejectedInvalid;
+  }
+  MeasurementRecord r;
+  r.kind = RecordKind::kHeading;
+  r.t_s = t_s;
+  r.z << geo::wrap_pi(yaw_rad), 0.0, 0.0;
+  const double sigma = std::max(sigma_rad, config_.heading.min_sigma_rad);
+  r.r(0, 0) = sigma * sigma;
+  return submit(r);
+}
+
+double Eskf::ahrs_yaw_bias_sigma_rad() const {
+  return std::sqrt(std::max(0.0, core_.p(err::kBy.offset, err::kBy.offset)));
+}
+
 FusionOutcome Eskf::mark_frame(double t_s) {
   if (!std::isfinite(t_s)) {
     ++counters_.inputs_dropped;
@@ -436,6 +464,7 @@ void Eskf::apply(Core& c, MeasurementRecord& r) {
     case RecordKind::kSatellite: o = apply_position(c, r, AidKind::kSatellite, first); break;
     case RecordKind::kHint: o = apply_position(c, r, AidKind::kHint, first); break;
     case RecordKind::kClone: apply_clone(c, r); o = FusionOutcome::kFused; break;
+    case RecordKind::kHeading: o = apply_heading(c, r); break;
   }
   r.outcome = o;
 }
@@ -482,6 +511,7 @@ void Eskf::repair_covariance(Core& c) const {
                                                config_.imu.accel_bias_initial_sigma_mps2);
     d.segment<3>(err::kBg.offset).setConstant(config_.imu.gyro_bias_initial_sigma_radps *
                                               config_.imu.gyro_bias_initial_sigma_radps);
+    d(err::kBy.offset) = config_.heading_bias.initial_sigma_rad * config_.heading_bias.initial_sigma_rad;
     c.p = d.asDiagonal();
     for (CloneSlot& s : c.clones) s.active = false;
     repaired = true;
@@ -519,16 +549,21 @@ FusionOutcome Eskf::apply_attitude(Core& c, const MeasurementRecord& r, bool fir
   const AttitudeAidConfig& a = config_.attitude;
   const Vector3d sigma(a.sigma_roll_pitch_rad, a.sigma_roll_pitch_rad, a.sigma_yaw_rad);
   AidSourceStatus& s = c.aid[static_cast<int>(AidKind::kAttitude)];
-  // (Re-)alignment: the AHRS attitude becomes the nominal attitude, its noise the attitude
-  // covariance, and the attitude's correlations with the rest are dropped.
+  // (Re-)alignment: the AHRS attitude less the heading bias becomes the nominal attitude, and the
+  // attitude error is the AHRS noise plus, in yaw, the bias's error: dtheta = E (n_rpy - e_z db_yaw),
+  // so its covariance is E diag(sigma^2) E^T + e_z P_bb e_z^T and its correlations those of -db_yaw.
   auto align = [&] {
-    c.x.q_body_to_ned = geo::quat_from_euler(z);
-    const Eigen::Matrix3d e = euler_to_global_rotation(z);
-    constexpr int T = err::kTheta.offset;
+    geo::EulerRad zt = z;
+    zt.yaw = geo::wrap_pi(z.yaw - c.x.b_ahrs_yaw_rad);
+    c.x.q_body_to_ned = geo::quat_from_euler(zt);
+    const Eigen::Matrix3d e = euler_to_global_rotation(zt);
+    constexpr int T = err::kTheta.offset, B = err::kBy.offset;
     zero_rows_cols(c.p, T, 3);
-    Vector3d var = sigma.cwiseAbs2();
-    var(2) = std::max(var(2), a.yaw_floor_sigma_rad * a.yaw_floor_sigma_rad);
-    c.p.block<3, 3>(T, T) = e * var.asDiagonal() * e.transpose();
+    const Eigen::Vector3d e_yaw = e.col(2);
+    const AugVector p_b = c.p.col(B);
+    c.p.middleRows<3>(T) = -e_yaw * p_b.transpose();
+    c.p.middleCols<3>(T) = c.p.middleRows<3>(T).transpose();
+    c.p.block<3, 3>(T, T) = e * sigma.cwiseAbs2().asDiagonal() * e.transpose() + p_b(B) * e_yaw * e_yaw.transpose();
     aid_on_received(s, r.t_s);
     aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kFused);
   };
@@ -538,15 +573,11 @@ FusionOutcome Eskf::apply_attitude(Core& c, const MeasurementRecord& r, bool fir
     if (first) emit(r.t_s, EventType::kAligned, AidKind::kAttitude);
     return FusionOutcome::kFused;
   }
-  Linearized<3> lin = attitude_model(c.x, z, sigma);
+  const Linearized<3> lin = attitude_model(c.x, z, sigma);
   if (!lin.ok) {
     aid_on_received(s, r.t_s);
     aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kRejectedModel);
     return FusionOutcome::kRejectedModel;
-  }
-  if (a.yaw_floor_sigma_rad > 0.0) {
-    const Eigen::Matrix<double, 1, kAugSize> h_yaw = lin.h.row(2);
-    lin.r(2, 2) = floor_noise(h_yaw * c.p * h_yaw.transpose(), lin.r(2, 2), a.yaw_floor_sigma_rad);
   }
   // A large innovation that the covariance still explains (after an IMU gap the aircraft may have
   // rolled through a turn unseen) is beyond the small-angle model: one linear update would turn a
@@ -572,6 +603,21 @@ FusionOutcome Eskf::apply_altitude(Core& c, const MeasurementRecord& r) {
   const Eigen::Matrix<double, 1, 1> z(r.z(0));
   FusionOutcome o = kalman_update<1>(c, AidKind::kAltitude, lin.y, lin.h, lin.r, z, r.t_s, a.aid.gate_enabled);
   if (o == FusionOutcome::kRejectedGate) aid_on_outcome(c.aid[static_cast<int>(AidKind::kAltitude)], a.aid, r.t_s, o);
+  return o;
+}
+
+FusionOutcome Eskf::apply_heading(Core& c, const MeasurementRecord& r) {
+  const HeadingAidConfig& a = config_.heading;
+  AidSourceStatus& s = c.aid[static_cast<int>(AidKind::kHeading)];
+  const Linearized<1> lin = heading_model(c.x, r.z(0), std::sqrt(r.r(0, 0)));
+  if (!c.aligned || !lin.ok) {
+    aid_on_received(s, r.t_s);
+    aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kRejectedModel);
+    return FusionOutcome::kRejectedModel;
+  }
+  const Eigen::Matrix<double, 1, 1> z(r.z(0));
+  FusionOutcome o = kalman_update<1>(c, AidKind::kHeading, lin.y, lin.h, lin.r, z, r.t_s, a.aid.gate_enabled);
+  if (o == FusionOutcome::kRejectedGate) aid_on_outcome(s, a.aid, r.t_s, o);
   return o;
 }
 

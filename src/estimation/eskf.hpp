@@ -1,6 +1,6 @@
 // orthonav's error-state Kalman filter (E1-E5): strapdown prediction at IMU rate, aid sources
-// (autopilot attitude, altitude, VO displacement, delayed satellite fixes, operator hint, start-up
-// fix) with identical bookkeeping, chi-square gating, bounded adaptive noise, Joseph-form updates,
+// (autopilot attitude, altitude, VO displacement, delayed satellite fixes and their heading,
+// operator hint, start-up fix) with identical bookkeeping, chi-square gating, bounded adaptive noise, Joseph-form updates,
 // re-anchoring, exact delayed fusion over a history buffer, and the calibrated GPS output.
 // Single-threaded core (time always passed in); outputs for other threads via predictor().
 #pragma once
@@ -26,11 +26,9 @@ inline constexpr double kDegToRad = 0.017453292519943295;
 struct AttitudeAidConfig {
   AidSourceConfig aid{true, 0.9999, 2.0, 1};
   double sigma_roll_pitch_rad = 0.5 * kDegToRad;  // sim AHRS: 0.3 deg white
-  double sigma_yaw_rad = 2.0 * kDegToRad;         // sim AHRS: 1 deg white on a 2 deg offset
-  // The AHRS heading offset does not average out: the yaw measurement is deweighted so the
-  // filter's yaw variance never drops below this (0 disables) — it never claims more heading
-  // knowledge than the compass/AHRS can give, and the heading error stays correlated.
-  double yaw_floor_sigma_rad = 2.0 * kDegToRad;
+  // The white part of the AHRS yaw error (sim AHRS: 1 deg white); its offset, which does not
+  // average out, is the heading-bias state (HeadingBiasNoise).
+  double sigma_yaw_rad = 2.0 * kDegToRad;
   // Innovations above this (that the gate still accepts) re-align the attitude instead of a
   // small-angle update (0 disables).
   double realign_innovation_rad = 10.0 * kDegToRad;
@@ -59,6 +57,16 @@ struct HintAidConfig {
   double override_after_s = 30.0;
 };
 
+// The satellite matcher's measured true heading at a keyframe (the rotation it found between the
+// orthorectified frame and the map, added to the yaw it was given).
+struct HeadingAidConfig {
+  AidSourceConfig aid{true, 0.9999, 120.0, 1};
+  // Per measurement, at least: the matcher's own spread is 0.25 deg (measured on the evaluation
+  // flights); camera-mount misalignment and orthorectification with a 0.5 deg roll/pitch error add
+  // about as much again (a judgment value, not fitted).
+  double min_sigma_rad = 0.5 * kDegToRad;
+};
+
 struct IntegrityConfig {
   double reset_event_m = 30.0;         // accepted horizontal corrections larger than this: reset event
   // Bounded re-anchoring when a confident filter keeps rejecting mutually consistent fixes.
@@ -74,6 +82,7 @@ struct IntegrityConfig {
 
 struct EskfConfig {
   ImuNoise imu;
+  HeadingBiasNoise heading_bias;
   GapNoise gap;
   double max_imu_step_s = 0.05;      // longer IMU gaps are bridged at constant velocity (GapNoise)
   double imu_wait_s = 0.5;           // a measurement this far ahead of the IMU drives the clock itself
@@ -91,6 +100,7 @@ struct EskfConfig {
   // accuracy to 61 % (1x) / 97 % (2x) of frames, the DRMS expectation being 63 / 98 % (docs/estimation.md).
   PositionAidConfig sat{{true, 0.999, 30.0, 1}, 0.5, 2.0};
   HintAidConfig hint;
+  HeadingAidConfig heading;
   IntegrityConfig integrity;
   OutputConfig output;
 };
@@ -166,6 +176,8 @@ class Eskf {
   // (or on_vo creates the clone itself when t0 is still in the history).
   FusionOutcome fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m, const Eigen::Matrix2d& cov_ne_m2);
   FusionOutcome fuse_hint(double t_s, const geo::LatLon& position, double sigma_h_m);
+  // The true heading (yaw, rad) at a keyframe time, measured by the satellite matcher.
+  FusionOutcome fuse_heading(double t_s, double yaw_rad, double sigma_rad);
   // Clones the position at a camera-frame time (start of a later VO interval).
   FusionOutcome mark_frame(double t_s);
   void set_matching_throttled(bool throttled);
@@ -173,6 +185,9 @@ class Eskf {
   // --- outputs (filter thread) ---
   double time_s() const { return core_.t_s; }
   const NominalState& state() const { return core_.x; }
+  // The AHRS heading bias (autopilot yaw minus true yaw) and its 1-sigma, rad.
+  double ahrs_yaw_bias_rad() const { return core_.x.b_ahrs_yaw_rad; }
+  double ahrs_yaw_bias_sigma_rad() const;
   ErrCov covariance() const { return core_.p.topLeftCorner<err::kSize, err::kSize>(); }
   const AugCov& augmented_covariance() const { return core_.p; }
   const Clones& clones() const { return core_.clones; }
@@ -229,6 +244,7 @@ class Eskf {
 
   FusionOutcome apply_attitude(Core& c, const MeasurementRecord& r, bool first);
   FusionOutcome apply_altitude(Core& c, const MeasurementRecord& r);
+  FusionOutcome apply_heading(Core& c, const MeasurementRecord& r);
   FusionOutcome apply_position(Core& c, const MeasurementRecord& r, AidKind kind, bool first);
   FusionOutcome apply_vo(Core& c, const MeasurementRecord& r);
   void apply_clone(Core& c, const MeasurementRecord& r) const;

@@ -14,7 +14,7 @@ void EskfEstimator::on_attitude(const AttitudeInput& att) {
 
 void EskfEstimator::on_altitude(const AltitudeInput& alt) { filter_.fuse_altitude(alt.t_s, alt.alt_m); }
 
-void EskfEstimator::on_frame(const FrameInput& frame) { filter_.mark_frame(frame.t_s); }
+void EskfEstimator::on_camera_frame(double t_s) { filter_.mark_frame(t_s); }
 
 NavEstimate EskfEstimator::estimate_at(double t_s) const {
   const eskf::GpsOutputSnapshot g = gps_output(t_s);
@@ -38,6 +38,10 @@ eskf::FusionOutcome EskfEstimator::on_sat_fix(const SatFix& fix) {
 
 eskf::FusionOutcome EskfEstimator::on_hint(const OperatorHint& hint) {
   return filter_.fuse_hint(hint.t_s, hint.position, hint.sigma_h_m);
+}
+
+eskf::FusionOutcome EskfEstimator::on_heading(const HeadingMeasurement& heading) {
+  return filter_.fuse_heading(heading.t_s, heading.yaw_rad, heading.sigma_rad);
 }
 
 }  // namespace orthonav::estimation

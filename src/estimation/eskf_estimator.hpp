@@ -30,6 +30,13 @@ struct SatFix {
   Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity() * 25.0;
 };
 
+// The true heading at a keyframe time, from the satellite matcher (eskf::Eskf::fuse_heading).
+struct HeadingMeasurement {
+  double t_s = 0.0;
+  double yaw_rad = 0.0;
+  double sigma_rad = 0.01;
+};
+
 struct OperatorHint {
   double t_s = 0.0;
   geo::LatLon position;
@@ -46,13 +53,14 @@ class EskfEstimator final : public Estimator {
   void on_attitude(const AttitudeInput& att) override;
   void on_altitude(const AltitudeInput& alt) override;
   // Clones the position at the frame time, the start of the next VO interval.
-  void on_frame(const FrameInput& frame) override;
+  void on_camera_frame(double t_s) override;
   // Thread-safe (reads the output predictor). horiz_sigma_m carries horiz_accuracy_m.
   NavEstimate estimate_at(double t_s) const override;
 
   eskf::FusionOutcome on_vo(const VoDisplacement& vo);
   eskf::FusionOutcome on_sat_fix(const SatFix& fix);
   eskf::FusionOutcome on_hint(const OperatorHint& hint);
+  eskf::FusionOutcome on_heading(const HeadingMeasurement& heading);
   void set_matching_throttled(bool throttled) { filter_.set_matching_throttled(throttled); }
 
   // Thread-safe: what the GPS_INPUT loop sends at t_s.

@@ -96,7 +96,7 @@ class CheckpointRing {
 
 // What the log holds. At equal time stamps records are fused in this order, whatever order they
 // arrived in (so on-time and late arrivals give the same sequence).
-enum class RecordKind : uint8_t { kAttitude, kAltitude, kVisualOdometry, kSatellite, kHint, kClone };
+enum class RecordKind : uint8_t { kAttitude, kAltitude, kVisualOdometry, kSatellite, kHint, kClone, kHeading };
 
 struct MeasurementRecord {
   int64_t epoch = -1;       // IMU epoch it is fused at (last epoch with t <= t_s)
@@ -105,8 +105,8 @@ struct MeasurementRecord {
   uint64_t seq = 0;         // arrival order (last tie-break)
   bool processed = false;   // events are reported the first time only
   FusionOutcome outcome = FusionOutcome::kNone;
-  Eigen::Vector3d z = Eigen::Vector3d::Zero();      // rpy rad | alt m | lat, lon deg | VO d_ne m
-  Eigen::Matrix2d r = Eigen::Matrix2d::Zero();      // 2x2 covariance (NE models), m^2
+  Eigen::Vector3d z = Eigen::Vector3d::Zero();      // rpy rad | alt m | lat, lon deg | VO d_ne m | yaw rad
+  Eigen::Matrix2d r = Eigen::Matrix2d::Zero();      // 2x2 covariance (NE models), m^2 | (0,0): yaw variance, rad^2
   double t0_s = 0.0;                                // VO interval start
 };
 

@@ -17,7 +17,7 @@ Eigen::Matrix3d euler_to_global_rotation(const geo::EulerRad& e) {
 
 Vector3d attitude_h(const NominalState& x) {
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
-  return {e.roll, e.pitch, e.yaw};
+  return {e.roll, e.pitch, geo::wrap_pi(e.yaw + x.b_ahrs_yaw_rad)};
 }
 
 Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, const Vector3d& sigma_rpy_rad,
@@ -25,10 +25,25 @@ Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, cons
   Linearized<3> out;
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
   if (std::abs(e.pitch) > max_pitch_rad || std::abs(z.pitch) > max_pitch_rad) return out;
-  out.y << geo::wrap_pi(z.roll - e.roll), geo::wrap_pi(z.pitch - e.pitch), geo::wrap_pi(z.yaw - e.yaw);
+  out.y << geo::wrap_pi(z.roll - e.roll), geo::wrap_pi(z.pitch - e.pitch),
+      geo::wrap_pi(z.yaw - e.yaw - x.b_ahrs_yaw_rad);
   // d(euler) = E^-1 dtheta; det(E) = cos(pitch), bounded away from zero by the check above.
   out.h.block<3, 3>(0, err::kTheta.offset) = euler_to_global_rotation(e).inverse();
+  out.h(2, err::kBy.offset) = 1.0;
   out.r = sigma_rpy_rad.cwiseAbs2().asDiagonal();
+  out.ok = true;
+  return out;
+}
+
+double heading_h(const NominalState& x) { return geo::euler_from_quat(x.q_body_to_ned).yaw; }
+
+Linearized<1> heading_model(const NominalState& x, double z_yaw_rad, double sigma_rad, double max_pitch_rad) {
+  Linearized<1> out;
+  const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+  if (std::abs(e.pitch) > max_pitch_rad) return out;
+  out.y(0) = geo::wrap_pi(z_yaw_rad - e.yaw);
+  out.h.block<1, 3>(0, err::kTheta.offset) = euler_to_global_rotation(e).inverse().row(2);
+  out.r(0, 0) = sigma_rad * sigma_rad;
   out.ok = true;
   return out;
 }

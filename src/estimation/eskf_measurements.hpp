@@ -23,12 +23,19 @@ struct Linearized {
 inline constexpr double kEarthRadiusM = 6371000.0;
 
 // --- Autopilot attitude (ATTITUDE, 3-2-1 Euler) ---
-// z = (roll, pitch, yaw); h = euler(q). H_theta = E^-1 with E = [Rz Ry e_x, Rz e_y, e_z] mapping
-// Euler-angle perturbations to a global rotation. Innovations are wrapped to (-pi, pi].
+// z = (roll, pitch, yaw); h = euler(q) + (0, 0, b_yaw): the AHRS reports the true yaw plus its
+// heading bias. H_theta = E^-1 with E = [Rz Ry e_x, Rz e_y, e_z] mapping Euler-angle perturbations
+// to a global rotation; H_yaw,b = 1. Innovations are wrapped to (-pi, pi].
 // Not evaluated within max_pitch_rad of +-90 deg (3-2-1 gimbal lock; never in fixed-wing flight).
 Vector3d attitude_h(const NominalState& x);
 Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, const Vector3d& sigma_rpy_rad,
                              double max_pitch_rad = 1.4);
+
+// --- True heading (the satellite matcher's rotation between the orthorectified frame and the map) ---
+// z = yaw; h = euler(q).yaw, H_theta = row 3 of E^-1. Not biased by the AHRS: with the attitude
+// aid's z_yaw - h_yaw = b_yaw this is what makes the heading bias observable.
+double heading_h(const NominalState& x);
+Linearized<1> heading_model(const NominalState& x, double z_yaw_rad, double sigma_rad, double max_pitch_rad = 1.4);
 
 // --- Barometric / autopilot altitude (same reference as the start-up fix) ---
 // h = alt0 - p_d + (p_n^2 + p_e^2) / (2 R_e): the tangent plane rises above the ellipsoid away

@@ -52,7 +52,7 @@ ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, 
   return f;
 }
 
-ErrCov process_noise(const ImuNoise& n, double dt_s) {
+ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, double dt_s) {
   const double qa = n.accel_noise_density_mps2_per_rthz * n.accel_noise_density_mps2_per_rthz;
   const double qg = n.gyro_noise_density_radps_per_rthz * n.gyro_noise_density_radps_per_rthz;
   const double qba = n.accel_bias_random_walk_mps2_per_rts * n.accel_bias_random_walk_mps2_per_rts;
@@ -67,19 +67,21 @@ ErrCov process_noise(const ImuNoise& n, double dt_s) {
   q.block<3, 3>(err::kTheta.offset, err::kTheta.offset) = qg * dt_s * i3;
   q.block<3, 3>(err::kBa.offset, err::kBa.offset) = qba * dt_s * i3;
   q.block<3, 3>(err::kBg.offset, err::kBg.offset) = qbg * dt_s * i3;
+  q(err::kBy.offset, err::kBy.offset) = heading.random_walk_rad_per_rts * heading.random_walk_rad_per_rts * dt_s;
   return q;
 }
 
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
-                          const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise) {
+                          const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
+                          const HeadingBiasNoise& heading) {
   constexpr int n = kAugSize;
   constexpr int P = err::kP.offset, V = err::kV.offset, T = err::kTheta.offset, A = err::kBa.offset,
-                G = err::kBg.offset;
+                G = err::kBg.offset, Y = err::kBy.offset;
   const TransitionBlocks b = transition_blocks(x, gyro_meas_radps, accel_meas_mps2, dt_s);
   const double h = 0.5 * dt_s * dt_s;
   const Eigen::Matrix3d p_th = h * b.a_theta, p_ba = h * b.a_ba, v_th = dt_s * b.a_theta, v_ba = dt_s * b.a_ba;
 
-  // Rows: M = F * P[0:15, :] (all augmented columns, so the clone cross-covariance follows too).
+  // Rows: M = F * P[0:16, :] (all augmented columns, so the clone cross-covariance follows too).
   Eigen::Matrix<double, err::kSize, n> m;
   m.middleRows<3>(P) = p.middleRows<3>(P) + dt_s * p.middleRows<3>(V) + p_th * p.middleRows<3>(T) +
                        p_ba * p.middleRows<3>(A);
@@ -87,6 +89,7 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   m.middleRows<3>(T) = p.middleRows<3>(T) + b.th_bg * p.middleRows<3>(G);
   m.middleRows<3>(A) = p.middleRows<3>(A);
   m.middleRows<3>(G) = p.middleRows<3>(G);
+  m.middleRows<1>(Y) = p.middleRows<1>(Y);
 
   // Columns of the filter block: P_xx = M_xx * F^T.
   const auto mx = m.leftCols<err::kSize>();
@@ -98,7 +101,8 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   pxx.middleCols<3>(T) = mx.middleCols<3>(T) + mx.middleCols<3>(G) * b.th_bg.transpose();
   pxx.middleCols<3>(A) = mx.middleCols<3>(A);
   pxx.middleCols<3>(G) = mx.middleCols<3>(G);
-  pxx += process_noise(noise, dt_s);
+  pxx.middleCols<1>(Y) = mx.middleCols<1>(Y);
+  pxx += process_noise(noise, heading, dt_s);
 
   p.topLeftCorner<err::kSize, err::kSize>() = 0.5 * (pxx + pxx.transpose());
   constexpr int nc = n - err::kSize;
@@ -112,7 +116,7 @@ NominalState propagate_gap_nominal(const NominalState& x, double dt_s) {
   return y;
 }
 
-void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise) {
+void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading) {
   // F: dp' = dp + dt dv (everything else held); Q: unknown acceleration and rotation rate held over dt.
   AugCov f = AugCov::Identity();
   f.block<3, 3>(err::kP.offset, err::kV.offset) = dt_s * Eigen::Matrix3d::Identity();
@@ -126,6 +130,7 @@ void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise) {
     p(err::kV.offset + i, err::kV.offset + i) += qa * dt_s * dt_s;
     p(err::kTheta.offset + i, err::kTheta.offset + i) += qr * dt_s * dt_s;
   }
+  p(err::kBy.offset, err::kBy.offset) += heading.random_walk_rad_per_rts * heading.random_walk_rad_per_rts * dt_s;
   symmetrize(p);
 }
 

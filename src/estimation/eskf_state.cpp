@@ -16,6 +16,7 @@ NominalVector to_vector(const NominalState& x) {
   v(nominal::kQ.offset + 3) = x.q_body_to_ned.z();
   v.segment<3>(nominal::kBa.offset) = x.b_accel_mps2;
   v.segment<3>(nominal::kBg.offset) = x.b_gyro_radps;
+  v(nominal::kBy.offset) = x.b_ahrs_yaw_rad;
   return v;
 }
 
@@ -28,6 +29,7 @@ NominalState from_vector(const NominalVector& v) {
                         .normalized();
   x.b_accel_mps2 = v.segment<3>(nominal::kBa.offset);
   x.b_gyro_radps = v.segment<3>(nominal::kBg.offset);
+  x.b_ahrs_yaw_rad = v(nominal::kBy.offset);
   return x;
 }
 
@@ -39,6 +41,7 @@ NominalState inject(const NominalState& x, const ErrVector& dx) {
   y.q_body_to_ned = (geo::quat_exp(dx.segment<3>(err::kTheta.offset)) * x.q_body_to_ned).normalized();
   y.b_accel_mps2 = x.b_accel_mps2 + dx.segment<3>(err::kBa.offset);
   y.b_gyro_radps = x.b_gyro_radps + dx.segment<3>(err::kBg.offset);
+  y.b_ahrs_yaw_rad = x.b_ahrs_yaw_rad + dx(err::kBy.offset);
   return y;
 }
 
@@ -49,6 +52,7 @@ ErrVector difference(const NominalState& a, const NominalState& b) {
   d.segment<3>(err::kTheta.offset) = geo::quat_log(a.q_body_to_ned * b.q_body_to_ned.conjugate());
   d.segment<3>(err::kBa.offset) = a.b_accel_mps2 - b.b_accel_mps2;
   d.segment<3>(err::kBg.offset) = a.b_gyro_radps - b.b_gyro_radps;
+  d(err::kBy.offset) = a.b_ahrs_yaw_rad - b.b_ahrs_yaw_rad;
   return d;
 }
 

@@ -1,13 +1,13 @@
-// The estimator interface the service and replay drive: timestamped sensor inputs in, the
-// estimate valid at a requested time out. Time is always passed in (t_s on the flight's clock),
-// so a recorded flight replays bit for bit.
+// The filter-level estimator interface: timestamped sensor inputs in, the estimate valid at a
+// requested time out. Time is always passed in (t_s on the flight's clock), so a recorded flight
+// replays bit for bit. No image type here: what vision measures reaches a filter as measurements
+// (eskf_estimator.hpp); the pipeline that owns the images has its own interface (pipeline/navigator.hpp).
 #pragma once
 
 #include <optional>
 #include <string>
 
 #include <Eigen/Core>
-#include <opencv2/core.hpp>
 
 #include "geo/geo.hpp"
 
@@ -39,12 +39,8 @@ struct InitialFix {
   // Restart recovery (S3): IMU biases a previous run estimated. The filter starts from them with
   // its usual initial bias uncertainty: a saved value is a good prior, not a measurement.
   std::optional<Eigen::Vector3d> accel_bias_mps2, gyro_bias_radps;
-};
-
-// A camera frame as it reaches the estimator (the image is not owned).
-struct FrameInput {
-  double t_s = 0.0;
-  cv::Mat image;
+  // ...and the autopilot heading bias (its yaw minus true yaw) with its 1-sigma then, rad.
+  std::optional<double> ahrs_yaw_bias_rad, ahrs_yaw_bias_sigma_rad;
 };
 
 struct NavEstimate {
@@ -64,7 +60,8 @@ class Estimator {
   virtual void on_imu(const ImuInput& imu) = 0;
   virtual void on_attitude(const AttitudeInput& att) = 0;
   virtual void on_altitude(const AltitudeInput& alt) = 0;
-  virtual void on_frame(const FrameInput& frame) = 0;
+  // A camera frame was taken at t_s: the start of the next VO interval (a filter clones its position).
+  virtual void on_camera_frame(double t_s) = 0;
   // The state extrapolated to t_s (>= the last input time).
   virtual NavEstimate estimate_at(double t_s) const = 0;
 };

@@ -23,8 +23,7 @@ NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapS
       vo_(config_.camera, config_.vo),
       matcher_(config_.matcher),
       keyframes_(config_.keyframes),
-      reloc_(config_.reloc, map_.get()),
-      heading_(config_.heading) {
+      reloc_(config_.reloc, map_.get()) {
   if (config_.async_matching && map_) worker_ = std::make_unique<vision::MatchWorker>(matcher_, *map_, config_.match_queue);
 }
 
@@ -53,7 +52,7 @@ double NavPipeline::height_agl_m(const geo::LatLon& where) {
 }
 
 geo::EulerRad NavPipeline::corrected_attitude() const {
-  const double off = config_.correct_heading ? heading_.offset_rad() : 0.0;
+  const double off = config_.correct_heading ? heading_offset_rad() : 0.0;
   return {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad - off};
 }
 
@@ -93,11 +92,11 @@ bool NavPipeline::on_hint(double t_s, const geo::LatLon& hint, double hint_sigma
   return true;
 }
 
-void NavPipeline::on_frame(const estimation::FrameInput& frame) {
+void NavPipeline::on_frame(const CameraFrame& frame) {
   ++stats_.frames;
   // Fixes "in flight" on the worker land first: they belong to earlier frames.
   deliver_due_fixes(frame.t_s);
-  filter_.on_frame(frame);
+  filter_.on_camera_frame(frame.t_s);
 
   bool vo_lost = true;
   if (attitude_ && altitude_) {
@@ -106,7 +105,7 @@ void NavPipeline::on_frame(const estimation::FrameInput& frame) {
     vf.image = frame.image;
     vf.attitude = corrected_attitude();
     if (config_.correct_heading)
-      vf.heading_sigma_rad = std::hypot(heading_.sigma_rad(frame.t_s), config_.heading.white_sigma_rad);
+      vf.heading_sigma_rad = std::hypot(heading_offset_sigma_rad(), config_.ahrs_yaw_white_sigma_rad);
     vf.height_agl_m = height_agl_m(frame.t_s);
     const vision::VoResult vo = vo_.process(vf);
     stats_.vo_ms_total += vo.ms;
@@ -128,7 +127,7 @@ void NavPipeline::set_thermal(vision::ThermalLevel level) {
   filter_.set_matching_throttled(level == vision::ThermalLevel::kCritical);
 }
 
-void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost) {
+void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost) {
   if (!attitude_ || !altitude_) return;
   const auto drift = filter_.drift();
   vision::KeyframeInputs in;
@@ -147,20 +146,21 @@ void NavPipeline::maybe_match(const estimation::FrameInput& frame, bool vo_lost)
   const auto prediction = filter_.estimate_at(frame.t_s);
   const Eigen::Matrix2d cov_ne = filter_.filter().covariance().topLeftCorner<2, 2>();
   const auto plan = reloc_.plan_keyframe(frame.t_s, {prediction.position.lat_deg, prediction.position.lon_deg}, cov_ne);
-  const double heading_off = config_.correct_heading ? heading_.offset_rad() : 0.0;
+  const double heading_off = config_.correct_heading ? heading_offset_rad() : 0.0;
+  const geo::EulerRad attitude = corrected_attitude();
   for (const auto& region : plan.regions) {
     vision::MatchRequest req;
     req.t_frame_s = frame.t_s;
     req.image = frame.image;
     req.camera = config_.camera;
-    req.attitude = corrected_attitude();
+    req.attitude = attitude;
     req.height_agl_m = height_agl_m(region.center);  // the terrain under this hypothesis
     req.attitude_sigma_rad = config_.attitude_sigma_rad;
     req.predicted = region.center;
     req.predicted_cov_ne_m2 = cov_ne;
     req.search_radius_override_m = region.radius_m;
     ++stats_.matches_tried;
-    const RequestMeta meta{frame.t_s, plan.id, region.center, region.offset_m, heading_off};
+    const RequestMeta meta{frame.t_s, plan.id, region.center, region.offset_m, heading_off, attitude.yaw};
     if (worker_) {
       const std::uint64_t id = next_job_id_++;
       in_flight_[id] = meta;
@@ -262,12 +262,13 @@ void NavPipeline::handle_result(const RequestMeta& m, std::size_t attempt, visio
     fused = accepted(outcome);
     fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
     attempts_[attempt].fused = fused;
-    // A fused fix measured the autopilot's yaw error: the request carried the correction, the
-    // matcher found the rotation left (map vs frame, the negative of the remaining yaw error).
-    if (fused && config_.correct_heading && std::isfinite(fix.diag.rotation_deg) &&
-        heading_.update(fix.t_frame_s, m.heading_offset_rad - fix.diag.rotation_deg * std::numbers::pi / 180.0,
-                        config_.matcher_yaw_sigma_rad))
-      ++stats_.heading_updates;
+    // A fused fix measured the true heading: the yaw the request carried plus the rotation the
+    // matcher found left between the orthorectified frame and the map.
+    if (fused && config_.correct_heading && std::isfinite(fix.diag.rotation_deg)) {
+      const double yaw = geo::wrap_pi(m.yaw_given_rad + fix.diag.rotation_deg * std::numbers::pi / 180.0);
+      if (filter_.on_heading({fix.t_frame_s, yaw, config_.matcher_yaw_sigma_rad}) == FusionOutcome::kFused)
+        ++stats_.heading_updates;
+    }
     if (!fused) {
       char text[96];
       std::snprintf(text, sizeof text, "fix at t=%.1f s rejected: %s", fix.t_frame_s, to_string(outcome));

@@ -1,4 +1,4 @@
-// The navigation pipeline behind the Estimator interface: every frame goes through visual odometry
+// The navigation pipeline behind the Navigator interface: every frame goes through visual odometry
 // into the error-state filter; keyframes chosen by the keyframe policy are matched against the map
 // (with the re-localization search after losses) and fused as delayed fixes at their frame time.
 // Replay runs matching in line but delivers each result `match_latency_s` after its frame, as the
@@ -15,9 +15,9 @@
 
 #include "geo/camera_model.hpp"
 #include "estimation/eskf_estimator.hpp"
-#include "estimation/heading_offset.hpp"
 #include "maps/dem.hpp"
 #include "maps/map_source.hpp"
+#include "pipeline/navigator.hpp"
 #include "vision/cpu_matcher.hpp"
 #include "vision/keyframe_policy.hpp"
 #include "vision/match_worker.hpp"
@@ -59,11 +59,12 @@ struct PipelineConfig {
   vision::KeyframePolicyOptions keyframes;
   vision::RelocOptions reloc;
   WeakVoteOptions vote;
-  // The autopilot heading offset, estimated from the matcher's measured yaw error of fused fixes and
-  // removed from the yaw given to VO and the matcher (false: autopilot yaw as reported).
+  // The autopilot heading bias, a filter state observed by the true heading of fused fixes (the yaw
+  // the request carried plus the rotation the matcher found), is removed from the yaw given to VO
+  // and the matcher (false: autopilot yaw as reported, no heading fused).
   bool correct_heading = true;
-  estimation::HeadingOffsetConfig heading;
   double matcher_yaw_sigma_rad = 0.0044;  // 0.25 deg: measured spread of the matcher's yaw error
+  double ahrs_yaw_white_sigma_rad = 0.0175;  // 1 deg: the per-frame AHRS yaw noise the bias does not explain
   // Optional yardstick: run this matcher too on every normal-mode keyframe (same request), record
   // its result beside the real one and never fuse it (replay --compare-naive).
   std::shared_ptr<vision::SatelliteMatcher> shadow_matcher;
@@ -129,7 +130,7 @@ struct PipelineEvent {
 };
 const char* to_string(PipelineEvent::Kind k);
 
-class NavPipeline final : public estimation::Estimator {
+class NavPipeline final : public Navigator {
  public:
   // map may be null: the pipeline then runs IMU + VO only.
   NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapSource> map);
@@ -139,7 +140,7 @@ class NavPipeline final : public estimation::Estimator {
   void on_imu(const estimation::ImuInput& imu) override;
   void on_attitude(const estimation::AttitudeInput& att) override;
   void on_altitude(const estimation::AltitudeInput& alt) override;
-  void on_frame(const estimation::FrameInput& frame) override;
+  void on_frame(const CameraFrame& frame) override;
   estimation::NavEstimate estimate_at(double t_s) const override;
 
   // Operator re-localization hint (MAV_CMD_USER_1), hint_sigma_m DRMS (E5 MANUAL: 200 m). Taken
@@ -159,10 +160,10 @@ class NavPipeline final : public estimation::Estimator {
   estimation::eskf::GpsOutputSnapshot gps_output(double t_s) const { return filter_.gps_output(t_s); }
   // L5 sat_match: 0 inactive (no map), 1 matching, 2 failed (re-localization search under way).
   int sat_match_state() const;
-  // The autopilot-heading correction and its 1-sigma (rad) at t_s; restore() for restart recovery.
-  double heading_offset_rad() const { return heading_.offset_rad(); }
-  double heading_offset_sigma_rad(double t_s) const { return heading_.sigma_rad(t_s); }
-  void restore_heading_offset(double t_s, double offset_rad, double sigma_rad) { heading_.restore(t_s, offset_rad, sigma_rad); }
+  // The autopilot-heading correction (the filter's AHRS heading bias) and its 1-sigma, rad. Restart
+  // recovery passes a saved one in InitialFix.
+  double heading_offset_rad() const { return filter_.filter().ahrs_yaw_bias_rad(); }
+  double heading_offset_sigma_rad() const { return filter_.filter().ahrs_yaw_bias_sigma_rad(); }
   const estimation::EskfEstimator& filter() const { return filter_; }
   // Matches submitted or running (async) / waiting for delivery (in line).
   std::size_t matches_in_flight() const;
@@ -181,6 +182,7 @@ class NavPipeline final : public estimation::Estimator {
     geo::LatLon searched_around;
     double region_offset_m = 0.0;
     double heading_offset_rad = 0.0;  // the correction the request's yaw carried
+    double yaw_given_rad = 0.0;       // the corrected yaw the request carried
   };
   struct PendingFix {
     double deliver_at_s;
@@ -191,7 +193,7 @@ class NavPipeline final : public estimation::Estimator {
   void deliver_due_fixes(double t_s);
   std::size_t record_attempt(const RequestMeta& m, const vision::SatelliteFix& fix);
   void handle_result(const RequestMeta& m, std::size_t attempt, vision::SatelliteFix fix, double t_s);
-  void maybe_match(const estimation::FrameInput& frame, bool vo_lost);
+  void maybe_match(const CameraFrame& frame, bool vo_lost);
   // The autopilot attitude with the estimated heading offset removed.
   geo::EulerRad corrected_attitude() const;
   // Height above ground over `where` (latest altitude minus the terrain there).
@@ -206,7 +208,6 @@ class NavPipeline final : public estimation::Estimator {
   vision::KeyframePolicy keyframes_;
   vision::ThermalLevel thermal_ = vision::ThermalLevel::kNormal;
   vision::Relocalizer reloc_;
-  estimation::HeadingOffsetEstimator heading_;
   std::optional<estimation::AttitudeInput> attitude_;
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;

@@ -49,10 +49,9 @@ score::Estimate to_record(const estimation::NavEstimate& e) {
 
 }  // namespace
 
-std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& ds,
-                                                      std::shared_ptr<const maps::MapSource> map, bool compare_naive,
-                                                      std::shared_ptr<const maps::Dem> dem) {
-  if (kind == EstimatorKind::kDeadReckoning) return std::make_unique<estimation::DeadReckoningEstimator>();
+std::unique_ptr<pipeline::NavPipeline> make_pipeline(const dataset::Dataset& ds,
+                                                     std::shared_ptr<const maps::MapSource> map, bool compare_naive,
+                                                     std::shared_ptr<const maps::Dem> dem) {
   pipeline::PipelineConfig cfg;
   cfg.camera = ds.flight.camera;
   cfg.ground_elevation_m = ds.flight.ground_elevation_m;
@@ -187,7 +186,7 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
 
 }  // namespace
 
-RunResult run(const dataset::Dataset& ds, estimation::Estimator& estimator) {
+RunResult run(const dataset::Dataset& ds, pipeline::Navigator& navigator) {
   RunResult result;
   StageTimer timer;
   const auto wall_start = Clock::now();
@@ -198,22 +197,22 @@ RunResult run(const dataset::Dataset& ds, estimation::Estimator& estimator) {
   fix.position = ds.flight.initial_fix;
   fix.sigma_h_m = ds.flight.initial_fix_sigma_m;
   fix.v_ned_mps = ds.flight.initial_v_ned_mps;
-  estimator.initialize(fix);
+  navigator.initialize(fix);
 
   size_t next_imu = 0;
   for (const auto& frame : ds.frames) {
     auto t_start = Clock::now();
     for (; next_imu < ds.imu.size() && ds.imu[next_imu].t_s <= frame.t_s; ++next_imu) {
       const auto& s = ds.imu[next_imu];
-      estimator.on_imu({s.t_s, s.gyro_radps, s.accel_mps2});
+      navigator.on_imu({s.t_s, s.gyro_radps, s.accel_mps2});
     }
     timer.add("imu", Clock::now() - t_start);
 
     if (frame.roll_deg && frame.pitch_deg && frame.yaw_deg) {
-      estimator.on_attitude({frame.t_s, geo::deg2rad(*frame.roll_deg), geo::deg2rad(*frame.pitch_deg),
+      navigator.on_attitude({frame.t_s, geo::deg2rad(*frame.roll_deg), geo::deg2rad(*frame.pitch_deg),
                              geo::deg2rad(*frame.yaw_deg)});
     }
-    if (frame.alt_m) estimator.on_altitude({frame.t_s, *frame.alt_m});
+    if (frame.alt_m) navigator.on_altitude({frame.t_s, *frame.alt_m});
 
     t_start = Clock::now();
     cv::Mat image;
@@ -226,8 +225,8 @@ RunResult run(const dataset::Dataset& ds, estimation::Estimator& estimator) {
     timer.add("decode", Clock::now() - t_start);
 
     t_start = Clock::now();
-    if (!image.empty()) estimator.on_frame({frame.t_s, image});
-    const auto estimate = estimator.estimate_at(frame.t_s);
+    if (!image.empty()) navigator.on_frame({frame.t_s, image});
+    const auto estimate = navigator.estimate_at(frame.t_s);
     timer.add("estimate", Clock::now() - t_start);
     result.estimates.push_back(to_record(estimate));
   }
@@ -271,15 +270,22 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
     dem = std::make_shared<maps::Dem>(maps::Dem::open(ds.dem_path().string()));
     spdlog::info("terrain: {}", dem->description());
   }
-  auto estimator = make_estimator(options.estimator, ds, map, options.compare_naive, dem);
-  spdlog::info("replay: {} frames, {} IMU samples, estimator: {}", ds.frames.size(), ds.imu.size(), estimator->name());
-  RunResult run_result = run(ds, *estimator);
+  // The pipeline is held as itself (its statistics are read below), the baseline as a plain navigator.
+  std::unique_ptr<pipeline::NavPipeline> nav;
+  std::unique_ptr<pipeline::Navigator> baseline;
+  if (options.estimator == EstimatorKind::kFull) {
+    nav = make_pipeline(ds, map, options.compare_naive, dem);
+  } else {
+    baseline = std::make_unique<pipeline::FilterNavigator>(std::make_unique<estimation::DeadReckoningEstimator>());
+  }
+  pipeline::Navigator* navigator = nav ? static_cast<pipeline::Navigator*>(nav.get()) : baseline.get();
+  spdlog::info("replay: {} frames, {} IMU samples, estimator: {}", ds.frames.size(), ds.imu.size(), navigator->name());
+  RunResult run_result = run(ds, *navigator);
   if (const auto* tiled = dynamic_cast<const maps::TiledMap*>(map.get())) {
     const auto m = tiled->stats();
     spdlog::info("map: {} tile reads, {} decoded, {} decode errors, {:.0f} MB decoded in cache ({} evictions)", m.disk_reads,
                  m.decodes, m.decode_errors, static_cast<double>(m.cached_bytes) / 1e6, m.evictions);
   }
-  auto* nav = dynamic_cast<pipeline::NavPipeline*>(estimator.get());
   if (nav) {
     const auto& st = nav->stats();
     run_result.timings.stages.push_back({"vo", st.vo_ms_total, st.frames, st.vo_ms_max});
@@ -296,7 +302,7 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   ReplayReport report;
   report.out_dir = out_dir;
   report.frames_unreadable = run_result.frames_unreadable;
-  report.estimator_name = estimator->name();
+  report.estimator_name = navigator->name();
 
   // Truth is read only now, after the estimator is done with the flight.
   const auto truth = dataset::load_truth(dataset_dir);

@@ -10,9 +10,10 @@
 #include <vector>
 
 #include "dataset/dataset.hpp"
-#include "estimation/estimator.hpp"
 #include "maps/dem.hpp"
 #include "maps/map_source.hpp"
+#include "pipeline/nav_pipeline.hpp"
+#include "pipeline/navigator.hpp"
 #include "score/score.hpp"
 
 namespace orthonav::replay {
@@ -23,8 +24,8 @@ struct RunResult {
   long frames_unreadable = 0;  // images that failed to decode (counted, logged, skipped)
 };
 
-// Feeds IMU, autopilot attitude/altitude and frames to `estimator` in time order. Never reads truth.
-RunResult run(const dataset::Dataset& dataset, estimation::Estimator& estimator);
+// Feeds IMU, autopilot attitude/altitude and frames to `navigator` in time order. Never reads truth.
+RunResult run(const dataset::Dataset& dataset, pipeline::Navigator& navigator);
 
 enum class EstimatorKind {
   kFull,           // ESKF + visual odometry + satellite matching (the product)
@@ -77,11 +78,11 @@ struct ReplayReport {
 ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std::filesystem::path& out_dir,
                             const ReplayOptions& options);
 
-// The estimator for a dataset: the full pipeline (map may be null: VO + IMU only) or the baseline.
-std::unique_ptr<estimation::Estimator> make_estimator(EstimatorKind kind, const dataset::Dataset& dataset,
-                                                      std::shared_ptr<const maps::MapSource> map,
-                                                      bool compare_naive = false,
-                                                      std::shared_ptr<const maps::Dem> dem = nullptr);
+// The full pipeline for a dataset (map may be null: VO + IMU only).
+std::unique_ptr<pipeline::NavPipeline> make_pipeline(const dataset::Dataset& dataset,
+                                                     std::shared_ptr<const maps::MapSource> map,
+                                                     bool compare_naive = false,
+                                                     std::shared_ptr<const maps::Dem> dem = nullptr);
 
 // One markdown table row of a report (scripts/vision_flights.sh collects them), and its header.
 std::string table_header();

@@ -460,7 +460,7 @@ void Service::on_attitude(const fc::AttitudeSample& s) {
     att_now_ = s;
     if (initialized_) {
       heading_offset_now_rad_ = pipeline_->heading_offset_rad();
-      heading_offset_sigma_now_rad_ = pipeline_->heading_offset_sigma_rad(s.t_s);
+      heading_offset_sigma_now_rad_ = pipeline_->heading_offset_sigma_rad();
     }
   }
   if (initialized_) pipeline_->on_attitude({s.t_s, s.roll_rad, s.pitch_rad, s.yaw_rad});
@@ -516,10 +516,10 @@ void Service::initialize(const StartPosition& s) {
   if (restarting) {
     fix.accel_bias_mps2 = restart_->accel_bias_mps2;
     fix.gyro_bias_radps = restart_->gyro_bias_radps;
+    fix.ahrs_yaw_bias_rad = restart_->heading_offset_rad;
+    fix.ahrs_yaw_bias_sigma_rad = std::max(restart_->heading_offset_sigma_rad, 0.01);
   }
   pipeline_->initialize(fix);
-  if (restarting)
-    pipeline_->restore_heading_offset(fix.t_s, restart_->heading_offset_rad, std::max(restart_->heading_offset_sigma_rad, 0.01));
   if (last_att_) pipeline_->on_attitude({last_att_->t_s, last_att_->roll_rad, last_att_->pitch_rad, last_att_->yaw_rad});
   if (last_baro_) baro_offset_m_ = p.alt_msl_m - last_baro_->pressure_alt_m;
   if (const auto alt = altitude_msl(fix.t_s)) pipeline_->on_altitude({fix.t_s, *alt});
@@ -718,7 +718,7 @@ void Service::save_state_if_due(double now, const estimation::eskf::GpsOutputSna
   st.accel_bias_mps2 = x.b_accel_mps2;
   st.gyro_bias_radps = x.b_gyro_radps;
   st.heading_offset_rad = pipeline_->heading_offset_rad();
-  st.heading_offset_sigma_rad = pipeline_->heading_offset_sigma_rad(now);
+  st.heading_offset_sigma_rad = pipeline_->heading_offset_sigma_rad();
   st.source = out.source;
   const auto& attempts = pipeline_->match_attempts();
   for (auto it = attempts.rbegin(); it != attempts.rend(); ++it)

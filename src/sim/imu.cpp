@@ -109,7 +109,8 @@ std::vector<dataset::ImuSample> add_imu_errors(const std::vector<dataset::ImuSam
 }
 
 TelemetrySynth::TelemetrySynth(const TelemetryNoiseModel& model, uint64_t seed) : model_(model), rng_(seed) {
-  yaw_bias_rad_ = rng_.normal(model_.yaw_bias_turn_on_sigma_rad);
+  yaw_bias_rad_ = rng_.normal(model_.yaw_bias_turn_on_sigma_rad);  // drawn either way: the seed's streams stay
+  if (model_.yaw_bias_turn_on_rad) yaw_bias_rad_ = *model_.yaw_bias_turn_on_rad;
 }
 
 AutopilotReport TelemetrySynth::report(double t_s, double truth_alt_m, const Eigen::Quaterniond& q_body_to_ned) {

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "dataset/dataset.hpp"
@@ -82,9 +83,10 @@ struct TelemetryNoiseModel {
   double yaw_noise_sigma_rad = 1.0 * kDegToRad;
   double yaw_bias_turn_on_sigma_rad = 2.0 * kDegToRad;             // compass/EKF heading offset
   double yaw_bias_random_walk_rad_per_rts = 0.03 * kDegToRad;      // its slow wander
+  std::optional<double> yaw_bias_turn_on_rad;                      // set: this offset instead of a drawn one
 
   static TelemetryNoiseModel noiseless() {
-    return {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    return {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, std::nullopt};
   }
 };
 

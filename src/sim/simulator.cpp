@@ -163,7 +163,9 @@ SimSummary simulate(const SimConfig& c) {
   const SensorParams sensor_params;
   const SensorModel sensor(sensor_params, cv::Size(camera.width_px, camera.height_px), c.duration_s,
                            derive_seed(c.seed, "sensor"));
-  TelemetrySynth telemetry(TelemetryNoiseModel{}, derive_seed(c.seed, "telemetry"));
+  TelemetryNoiseModel telemetry_model;
+  if (c.ahrs_yaw_bias_deg) telemetry_model.yaw_bias_turn_on_rad = geo::deg2rad(*c.ahrs_yaw_bias_deg);
+  TelemetrySynth telemetry(telemetry_model, derive_seed(c.seed, "telemetry"));
 
   SimSummary summary;
   std::vector<dataset::FrameRecord> frames;

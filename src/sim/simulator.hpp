@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -29,6 +31,8 @@ struct SimConfig {
   double wind_speed_mps = 5.0, wind_from_deg = 250.0;
   double ground_elevation_m = 0.0;  // flat terrain height (ellipsoid); flight alt = this + altitude_agl_m
   double season_strength = 1.0;     // 0 = camera sees the map's pixels (photometric noise only), 1 = strong seasonal/temporal change
+  // The autopilot's heading error (its yaw minus true yaw) at start; empty: drawn (2 deg sigma).
+  std::optional<double> ahrs_yaw_bias_deg;
   int image_width_px = 960, image_height_px = 720;
   double hfov_deg = 60.0;
   std::string name = "simulated flight";
