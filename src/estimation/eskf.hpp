@@ -190,6 +190,8 @@ class Eskf {
   double ahrs_yaw_bias_sigma_rad() const;
   ErrCov covariance() const { return core_.p.topLeftCorner<err::kSize, err::kSize>(); }
   const AugCov& augmented_covariance() const { return core_.p; }
+  // Horizontal position covariance (north, east), m^2.
+  Eigen::Matrix2d p_ne_cov() const { return core_.p.block<2, 2>(err::kP.offset, err::kP.offset); }
   const Clones& clones() const { return core_.clones; }
   const AidSourceStatus& aid(AidKind k) const { return core_.aid[static_cast<int>(k)]; }
   const FilterCounters& counters() const { return counters_; }
@@ -246,6 +248,8 @@ class Eskf {
   FusionOutcome apply_altitude(Core& c, const MeasurementRecord& r);
   FusionOutcome apply_heading(Core& c, const MeasurementRecord& r);
   FusionOutcome apply_position(Core& c, const MeasurementRecord& r, AidKind kind, bool first);
+  FusionOutcome on_position_rejected(Core& c, const MeasurementRecord& r, AidKind kind, const Eigen::Vector2d& z,
+                                     const Eigen::Vector2d& y, double tau, bool first);
   FusionOutcome apply_vo(Core& c, const MeasurementRecord& r);
   void apply_clone(Core& c, const MeasurementRecord& r) const;
   template <int M>

@@ -144,7 +144,7 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost) {
   ++stats_.keyframes;
 
   const auto prediction = filter_.estimate_at(frame.t_s);
-  const Eigen::Matrix2d cov_ne = filter_.filter().covariance().topLeftCorner<2, 2>();
+  const Eigen::Matrix2d cov_ne = filter_.filter().p_ne_cov();
   const auto plan = reloc_.plan_keyframe(frame.t_s, {prediction.position.lat_deg, prediction.position.lon_deg}, cov_ne);
   const double heading_off = config_.correct_heading ? heading_offset_rad() : 0.0;
   const geo::EulerRad attitude = corrected_attitude();
