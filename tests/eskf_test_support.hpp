@@ -392,6 +392,20 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   return res;
 }
 
+// The set-up most filter tests share: a seeded IMU drawn from the config's noise model over a flight,
+// and a filter with that config; fr(options) runs it (truth biases included in the errors).
+struct FilterRun {
+  FilterRun(const Flight& flight, uint64_t seed, const EskfConfig& config = matched_config())
+      : f(flight), rng(seed), cfg(config), imu(noisy_imu(f, cfg.imu, rng, &drawn)), filter(cfg) {}
+  RunResult operator()(const RunOptions& o) { return run(f, imu, filter, o, rng, &drawn); }
+  const Flight& f;
+  std::mt19937_64 rng;
+  EskfConfig cfg;
+  ImuErrorsDrawn drawn;  // before imu: noisy_imu fills it
+  std::vector<Sample> imu;
+  Eskf filter;
+};
+
 // Profiles used across the tests.
 inline Profile straight(double duration_s, double heading_deg = 30.0) {
   Profile p;

@@ -53,15 +53,12 @@ TEST(EskfFlight, ImuOnlyErrorGrowsAndStaysInsideTheReportedCovariance) {
     int inside = 0, total = 0;
     double sigma_10 = 0.0, sigma_end = 0.0, err_end = 0.0;
     for (uint64_t seed = 1; seed <= 4; ++seed) {
-      std::mt19937_64 rng(seed * 1000 + 17);
-      const EskfConfig cfg = matched_config();
-      ImuErrorsDrawn drawn;
-      const auto imu = noisy_imu(f, cfg.imu, rng, &drawn);
-      Eskf filter(cfg);
+      FilterRun fr(f, seed * 1000 + 17);
+      Eskf& filter = fr.filter;
       RunOptions o;
       o.eval_every_s = 2.0;
       // WHEN it dead-reckons for 90 s
-      const RunResult r = run(f, imu, filter, o, rng, &drawn);
+      const RunResult r = fr(o);
       // THEN the horizontal error stays inside the covariance (3-D position NEES <= 99 % quantile)
       for (const Epoch& e : r.epochs) {
         inside += nees(e, err::kP.offset, 3) <= chi2_quantile(3, 0.99);
@@ -83,17 +80,14 @@ TEST(EskfFlight, SatelliteFixesMakeTheErrorConverge) {
   for (const Scenario& sc : scenarios(120.0)) {
     // GIVEN a 60 m start-up error and a delayed satellite fix every 2 s (sigma 5 m, 400 ms late)
     const Flight f = generate(sc.profile);
-    std::mt19937_64 rng(99);
-    const EskfConfig cfg = matched_config();
-    ImuErrorsDrawn drawn;
-    const auto imu = noisy_imu(f, cfg.imu, rng, &drawn);
-    Eskf filter(cfg);
+    FilterRun fr(f, 99);
+    Eskf& filter = fr.filter;
     RunOptions o;
     o.init_sigma_h_m = 60.0;
     o.sat_every_s = 2.0;
     o.sat_delay_s = 0.4;
     o.vo_sigma_m = 0.5;
-    const RunResult r = run(f, imu, filter, o, rng, &drawn);
+    const RunResult r = fr(o);
     // THEN after 30 s the error is a few metres, and sigma_h agrees
     double max_err = 0.0, max_sigma = 0.0;
     for (size_t i = 30; i < r.epochs.size(); ++i) {
@@ -116,11 +110,8 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
   const Flight f = generate(mixed(60.0));
   std::vector<std::vector<double>> nees_full, nees_pos;
   for (int i = 0; i < runs; ++i) {
-    std::mt19937_64 rng(5000 + i);
-    const EskfConfig cfg = matched_config();
-    ImuErrorsDrawn drawn;
-    const auto imu = noisy_imu(f, cfg.imu, rng, &drawn);
-    Eskf filter(cfg);
+    FilterRun fr(f, 5000 + i);
+    Eskf& filter = fr.filter;
     RunOptions o;
     o.init_sigma_h_m = 10.0;
     o.sat_every_s = 1.0;
@@ -128,7 +119,7 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
     o.sat_stop_s = 20.0;
     o.vo_sigma_m = 0.5;
     o.eval_every_s = 2.0;
-    const RunResult r = run(f, imu, filter, o, rng, &drawn);
+    const RunResult r = fr(o);
     if (nees_full.empty()) nees_full.resize(r.epochs.size()), nees_pos.resize(r.epochs.size());
     for (size_t k = 0; k < r.epochs.size(); ++k) {
       nees_full[k].push_back(nees(r.epochs[k], 0, err::kSize));

@@ -23,11 +23,8 @@ struct HeadingRun {
 // A 240 s flight with turns, climbs and wind: VO, a satellite fix and a matcher heading every 3 s.
 HeadingRun fly(uint64_t seed, std::optional<double> bias_rad, double heading_every_s = 3.0) {
   static const Flight f = generate(mixed(240.0));
-  std::mt19937_64 rng(seed);
-  const EskfConfig cfg = matched_config();
-  ImuErrorsDrawn drawn;
-  const auto imu = noisy_imu(f, cfg.imu, rng, &drawn);
-  Eskf filter(cfg);
+  FilterRun fr(f, seed);
+  const Eskf& filter = fr.filter;
   RunOptions o;
   o.vo_sigma_m = 0.5;
   o.sat_every_s = 3.0;
@@ -36,7 +33,7 @@ HeadingRun fly(uint64_t seed, std::optional<double> bias_rad, double heading_eve
   o.ahrs_yaw_bias_rad = bias_rad;
   o.eval_every_s = 4.0;
   HeadingRun out;
-  out.r = run(f, imu, filter, o, rng, &drawn);
+  out.r = fr(o);
   out.final_bias_rad = filter.ahrs_yaw_bias_rad();
   out.final_sigma_rad = filter.ahrs_yaw_bias_sigma_rad();
   out.heading_fused = filter.aid(AidKind::kHeading).n_fused;

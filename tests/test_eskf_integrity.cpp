@@ -19,10 +19,8 @@ TEST(EskfIntegrity, FalseFixesAreRejectedTrueFixesAccepted) {
   for (size_t pi = 0; pi < profiles.size(); ++pi) {
     const Flight f = generate(profiles[pi]);
     for (uint64_t seed = 1; seed <= 5; ++seed) {
-      std::mt19937_64 rng(seed * 77 + pi);
-      const EskfConfig cfg = matched_config();
-      const auto imu = noisy_imu(f, cfg.imu, rng);
-      Eskf filter(cfg);
+      FilterRun fr(f, seed * 77 + pi);
+      Eskf& filter = fr.filter;
       std::set<double> false_times;
       std::mt19937_64 bad(seed);
       std::uniform_real_distribution<double> dist(50.0, 500.0), dir(0.0, 2.0 * std::numbers::pi);
@@ -50,7 +48,7 @@ TEST(EskfIntegrity, FalseFixesAreRejectedTrueFixesAccepted) {
         }
       };
       // WHEN they are flown
-      run(f, imu, filter, o, rng);
+      fr(o);
       reanchors += filter.reanchors();
     }
   }
@@ -67,10 +65,8 @@ TEST(EskfIntegrity, FalseFixesAreRejectedTrueFixesAccepted) {
 
 TEST(EskfIntegrity, RejectedFixIsCountedAndReported) {
   const Flight f = generate(straight(30.0));
-  std::mt19937_64 rng(1);
-  const EskfConfig cfg = matched_config();
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 1);
+  Eskf& filter = fr.filter;
   RunOptions o;
   o.vo_sigma_m = 0.5;
   o.sat_every_s = 1.0;
@@ -79,7 +75,7 @@ TEST(EskfIntegrity, RejectedFixIsCountedAndReported) {
     if (std::abs(t - 20.0) < 0.01) z += Eigen::Vector2d(120.0, -40.0);
     return true;
   };
-  run(f, imu, filter, o, rng);
+  fr(o);
   EXPECT_EQ(filter.aid(AidKind::kSatellite).n_rejected_gate, 1u);
   std::vector<FilterEvent> events;
   filter.poll_events(events);
@@ -93,17 +89,14 @@ TEST(EskfIntegrity, RejectedFixIsCountedAndReported) {
 TEST(EskfIntegrity, ReanchorsAfterADisconnectedSegment) {
   // GIVEN 100 s of IMU-only flight (sigma_h of hundreds of metres)
   const Flight f = generate(mixed(140.0));
-  std::mt19937_64 rng(2024);
-  const EskfConfig cfg = matched_config();
-  ImuErrorsDrawn drawn;
-  const auto imu = noisy_imu(f, cfg.imu, rng, &drawn);
-  Eskf filter(cfg);
+  FilterRun fr(f, 2024);
+  Eskf& filter = fr.filter;
   RunOptions o;
   o.sat_every_s = 1.0;
   o.sat_delay_s = 0.5;
   o.sat_start_s = 100.0;
   o.vo_sigma_m = 0.0;
-  const RunResult r = run(f, imu, filter, o, rng, &drawn);
+  const RunResult r = fr(o);
   // WHEN precise fixes return after the gap
   const size_t gap_end = 99;  // evaluation at t = 100 s
   const double err_before = r.horiz_error_m[gap_end], sigma_before = r.outputs[gap_end].sigma_h_m;
@@ -131,10 +124,8 @@ TEST(EskfIntegrity, ConfidentFilterReanchorsOnConsistentRejectedFixesBounded) {
   // GIVEN an anchored filter; from 40 s on every fix is 150 m away from where the filter is sure
   // it is (as if the filter had been dragged off), and again from 60 s by another 120 m
   const Flight f = generate(mixed(120.0));
-  std::mt19937_64 rng(8);
-  const EskfConfig cfg = matched_config();
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 8);
+  Eskf& filter = fr.filter;
   std::vector<std::pair<double, FusionOutcome>> outcomes;
   RunOptions o;
   o.vo_sigma_m = 0.5;
@@ -146,7 +137,7 @@ TEST(EskfIntegrity, ConfidentFilterReanchorsOnConsistentRejectedFixesBounded) {
     return true;
   };
   o.sat_outcome = [&](double t, FusionOutcome out) { outcomes.emplace_back(t, out); };
-  run(f, imu, filter, o, rng);
+  fr(o);
   // THEN it rejects the first few, re-anchors on the consistent ones, then fuses them again...
   std::vector<double> resets;
   for (const auto& [t, out] : outcomes) {
@@ -154,14 +145,14 @@ TEST(EskfIntegrity, ConfidentFilterReanchorsOnConsistentRejectedFixesBounded) {
   }
   ASSERT_EQ(resets.size(), 2u);
   std::printf("consistent offsets at 40 s and 60 s: re-anchored at %.1f s and %.1f s (min interval %.0f s)\n",
-              resets[0], resets[1], cfg.integrity.reanchor_min_interval_s);
+              resets[0], resets[1], fr.cfg.integrity.reanchor_min_interval_s);
   EXPECT_GE(resets[0], 42.0);
   EXPECT_LT(resets[0], 44.5);
   int fused_after = 0;
   for (const auto& [t, out] : outcomes) fused_after += t > resets[0] + 0.5 && t < 60.0 && out == FusionOutcome::kFused;
   EXPECT_GE(fused_after, 14);
   // ...and the second offset only after the minimum interval (bounded policy)
-  EXPECT_GE(resets[1], resets[0] + cfg.integrity.reanchor_min_interval_s);
+  EXPECT_GE(resets[1], resets[0] + fr.cfg.integrity.reanchor_min_interval_s);
   EXPECT_EQ(filter.reanchors(), 2);
   std::vector<FilterEvent> events;
   filter.poll_events(events);
@@ -172,10 +163,8 @@ TEST(EskfIntegrity, ConfidentFilterReanchorsOnConsistentRejectedFixesBounded) {
 TEST(EskfIntegrity, AdaptiveNoiseInflatesForUnderstatedFixesAndStaysForHonestOnes) {
   const Flight f = generate(mixed(150.0));
   for (const double true_sigma : {5.0, 12.0}) {
-    std::mt19937_64 rng(31);
-    const EskfConfig cfg = matched_config();
-    const auto imu = noisy_imu(f, cfg.imu, rng);
-    Eskf filter(cfg);
+    FilterRun fr(f, 31);
+    Eskf& filter = fr.filter;
     std::mt19937_64 extra(5);
     std::normal_distribution<double> n(0.0, std::sqrt(true_sigma * true_sigma - 25.0));
     RunOptions o;
@@ -187,7 +176,7 @@ TEST(EskfIntegrity, AdaptiveNoiseInflatesForUnderstatedFixesAndStaysForHonestOne
       z += Eigen::Vector2d(n(extra), n(extra));  // what it really has
       return true;
     };
-    const RunResult r = run(f, imu, filter, o, rng);
+    const RunResult r = fr(o);
     const double scale = filter.aid(AidKind::kSatellite).noise_scale;
     int inside = 0;
     for (size_t k = 60; k < r.epochs.size(); ++k) inside += nees(r.epochs[k], 0, 2) <= chi2_quantile(2, 0.99);
@@ -198,7 +187,7 @@ TEST(EskfIntegrity, AdaptiveNoiseInflatesForUnderstatedFixesAndStaysForHonestOne
       EXPECT_LE(scale, 1.5);
     } else {
       EXPECT_GE(scale, 3.0);
-      EXPECT_LE(scale, cfg.sat.aid.adaptive_max_scale);
+      EXPECT_LE(scale, fr.cfg.sat.aid.adaptive_max_scale);
     }
     EXPECT_GE(inside, 0.9 * static_cast<double>(r.epochs.size() - 60));
   }
@@ -206,12 +195,10 @@ TEST(EskfIntegrity, AdaptiveNoiseInflatesForUnderstatedFixesAndStaysForHonestOne
 
 TEST(EskfIntegrity, OperatorHintGivesManualAndOverridesALostFilter) {
   const Flight f = generate(straight(90.0));
-  std::mt19937_64 rng(4);
-  const EskfConfig cfg = matched_config();
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 4);
+  Eskf& filter = fr.filter;
   RunOptions o;
-  run(f, imu, filter, o, rng);  // IMU only: lost
+  fr(o);  // IMU only: lost
   ASSERT_TRUE(filter.frame());
   const double t = filter.time_s();
   // GIVEN a lost filter, WHEN the operator sends a hint 3 km away (sigma 200 m)
@@ -231,14 +218,12 @@ TEST(EskfIntegrity, OperatorHintGivesManualAndOverridesALostFilter) {
 
 TEST(EskfIntegrity, HintFarFromAnAnchoredFilterIsRejected) {
   const Flight f = generate(straight(40.0));
-  std::mt19937_64 rng(6);
-  const EskfConfig cfg = matched_config();
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 6);
+  Eskf& filter = fr.filter;
   RunOptions o;
   o.sat_every_s = 1.0;
   o.vo_sigma_m = 0.5;
-  run(f, imu, filter, o, rng);
+  fr(o);
   const geo::LatLonAlt ll = filter.frame()->from_ned(filter.state().p_ned_m + Eigen::Vector3d(3000.0, 0.0, 0.0));
   EXPECT_EQ(filter.fuse_hint(filter.time_s(), {ll.lat_deg, ll.lon_deg}, 200.0), FusionOutcome::kRejectedGate);
   // A hint near the filter's own position is fused (and makes little difference).
@@ -249,19 +234,18 @@ TEST(EskfIntegrity, HintFarFromAnAnchoredFilterIsRejected) {
 TEST(EskfIntegrity, CovarianceStaysSymmetricPositiveDefinite) {
   // GIVEN a long flight with very precise VO (1 cm) and fixes (0.5 m) that stress the update
   const Flight f = generate(mixed(120.0));
-  std::mt19937_64 rng(12);
   EskfConfig cfg = matched_config();
   cfg.vo.min_sigma_m = 0.01;
   cfg.sat.min_sigma_m = 0.5;
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 12, cfg);
+  Eskf& filter = fr.filter;
   RunOptions o;
   o.vo_sigma_m = 0.01;
   o.sat_every_s = 0.5;
   o.sat_sigma_m = 0.5;
   o.sat_delay_s = 0.7;
   o.eval_every_s = 5.0;
-  const RunResult r = run(f, imu, filter, o, rng);
+  const RunResult r = fr(o);
   for (const Epoch& e : r.epochs) {
     // THEN P stays exactly symmetric and positive definite
     EXPECT_EQ((e.p - e.p.transpose()).cwiseAbs().maxCoeff(), 0.0);

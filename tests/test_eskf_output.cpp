@@ -19,10 +19,8 @@ TEST(EskfOutput, HorizontalAccuracyIsCalibratedToTheDrmsConvention) {
   int within1 = 0, within2 = 0, total = 0;
   const Flight f = generate(mixed(90.0));
   for (int i = 0; i < 40; ++i) {
-    std::mt19937_64 rng(900 + i);
-    const EskfConfig cfg = matched_config();
-    const auto imu = noisy_imu(f, cfg.imu, rng);
-    Eskf filter(cfg);
+    FilterRun fr(f, 900 + i);
+    Eskf& filter = fr.filter;
     RunOptions o;
     o.init_sigma_h_m = 20.0;
     if (i < 30) {
@@ -31,7 +29,7 @@ TEST(EskfOutput, HorizontalAccuracyIsCalibratedToTheDrmsConvention) {
       o.sat_delay_s = 0.4;
       o.sat_stop_s = 30.0;
     }
-    const RunResult r = run(f, imu, filter, o, rng);
+    const RunResult r = fr(o);
     // WHEN the true horizontal error is compared with the horiz_accuracy sent at each epoch
     for (size_t k = 0; k < r.outputs.size(); ++k) {
       within1 += r.horiz_error_m[k] <= r.outputs[k].horiz_accuracy_m;
@@ -51,14 +49,13 @@ TEST(EskfOutput, HorizontalAccuracyIsCalibratedToTheDrmsConvention) {
 
 TEST(EskfOutput, AccuracyFieldsComeFromTheCovariance) {
   const Flight f = generate(straight(20.0));
-  std::mt19937_64 rng(3);
   EskfConfig cfg = matched_config();
   cfg.output.horiz_accuracy_scale = 2.45;  // a 95 % convention, if the integrator prefers it
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 3, cfg);
+  Eskf& filter = fr.filter;
   RunOptions o;
   o.vo_sigma_m = 0.5;
-  run(f, imu, filter, o, rng);
+  fr(o);
   const GpsOutputSnapshot g = filter.output();
   const ErrCov p = filter.covariance();
   EXPECT_NEAR(g.sigma_h_m, std::sqrt(p(0, 0) + p(1, 1)), 1e-9);
@@ -156,14 +153,12 @@ TEST(EskfOutput, NoValidEstimateIsAFirstClassOutput) {
 TEST(EskfOutput, DriftBudgetForcesMatchingAt80PercentAndRecovers) {
   // GIVEN IMU-only flight until 70 s, then satellite fixes
   const Flight f = generate(straight(100.0, 200.0));
-  std::mt19937_64 rng(77);
-  const EskfConfig cfg = matched_config();
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 77);
+  Eskf& filter = fr.filter;
   RunOptions o;
   o.sat_every_s = 1.0;
   o.sat_start_s = 70.0;
-  const RunResult r = run(f, imu, filter, o, rng);
+  const RunResult r = fr(o);
   std::vector<FilterEvent> events;
   filter.poll_events(events);
   const FilterEvent* approaching = nullptr;
@@ -213,10 +208,8 @@ TEST(EskfOutput, PredictorExtrapolatesLikeTheFilter) {
 
 TEST(EskfOutput, PredictorIsThreadSafeAndNeverBlocksLong) {
   const Flight f = generate(mixed(40.0));
-  std::mt19937_64 rng(5);
-  const EskfConfig cfg = matched_config();
-  const auto imu = noisy_imu(f, cfg.imu, rng);
-  Eskf filter(cfg);
+  FilterRun fr(f, 5);
+  Eskf& filter = fr.filter;
   std::atomic<bool> done{false};
   long calls = 0, bad = 0;
   std::vector<double> us_list;
@@ -237,7 +230,7 @@ TEST(EskfOutput, PredictorIsThreadSafeAndNeverBlocksLong) {
   o.vo_sigma_m = 0.5;
   o.sat_every_s = 1.0;
   o.sat_delay_s = 0.6;  // replays on the filter thread while the loop reads
-  run(f, imu, filter, o, rng);
+  fr(o);
   done.store(true);
   gps_loop.join();
   std::sort(us_list.begin(), us_list.end());

@@ -17,20 +17,30 @@
 namespace fs = std::filesystem;
 using namespace orthonav;
 
-TEST(PipelineFlight, ReanchorsAfterEveryBlankSpanAndStaysWithin20m) {
-  const fs::path dir = fs::temp_directory_path() / ("orthonav_pipeline_flight_" + std::to_string(::getpid()));
+namespace {
+
+// A seasonally changed camera over the bundled Ftan orthophoto along the demo route, at 640x480.
+sim::SimConfig ftan_flight(uint64_t seed, double duration_s, const fs::path& out_dir) {
   sim::SimConfig cfg;
   cfg.map_path = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
   cfg.route_file = std::string(ORTHONAV_SOURCE_DIR) + "/data/demo_route.csv";
-  cfg.seed = 17;
-  cfg.duration_s = 100.0;
+  cfg.seed = seed;
+  cfg.duration_s = duration_s;
   cfg.altitude_agl_m = 400.0;
   cfg.ground_elevation_m = 1650.0;
   cfg.image_width_px = 640;
   cfg.image_height_px = 480;
   cfg.season_strength = 1.0;
+  cfg.out_dir = out_dir;
+  return cfg;
+}
+
+}  // namespace
+
+TEST(PipelineFlight, ReanchorsAfterEveryBlankSpanAndStaysWithin20m) {
+  const fs::path dir = fs::temp_directory_path() / ("orthonav_pipeline_flight_" + std::to_string(::getpid()));
+  sim::SimConfig cfg = ftan_flight(17, 100.0, dir / "dataset");
   cfg.blank_spans_s = {{30.0, 40.0}, {65.0, 75.0}};
-  cfg.out_dir = dir / "dataset";
   sim::simulate(cfg);
 
   const replay::ReplayReport r = replay::replay_dataset(dir / "dataset", dir / "report", {});
@@ -66,18 +76,9 @@ struct BiasFlight {
 BiasFlight fly_with_ahrs_bias(double bias_deg) {
   const fs::path dir = fs::temp_directory_path() /
                        ("orthonav_bias_flight_" + std::to_string(::getpid()) + "_" + std::to_string(int(bias_deg)));
-  sim::SimConfig cfg;
-  cfg.map_path = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
-  cfg.route_file = std::string(ORTHONAV_SOURCE_DIR) + "/data/demo_route.csv";
-  cfg.seed = 29;
-  cfg.duration_s = 90.0;
-  cfg.altitude_agl_m = 400.0;
-  cfg.ground_elevation_m = 1650.0;
-  cfg.image_width_px = 640;
-  cfg.image_height_px = 480;
+  sim::SimConfig cfg = ftan_flight(29, 90.0, dir / "dataset");
   cfg.blank_spans_s = {{40.0, 50.0}};
   cfg.ahrs_yaw_bias_deg = bias_deg;
-  cfg.out_dir = dir / "dataset";
   sim::simulate(cfg);
   const dataset::Dataset ds = dataset::load_dataset(dir / "dataset");
   auto nav = replay::make_pipeline(ds, maps::open_tiled_map(ds.map_path().string()));

@@ -10,6 +10,7 @@
 
 #include "maps/geo_raster.hpp"
 #include "score/score.hpp"
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using namespace orthonav;
@@ -20,24 +21,10 @@ namespace {
 
 const geo::LatLon kOrigin{46.80, 10.24};
 
-const fs::path kTempRoot = fs::temp_directory_path() / ("orthonav_test_score_" + std::to_string(getpid()));
-
-// Removes this run's files at the end; ORTHONAV_KEEP_TEST_FILES=1 keeps them (to look at the plots).
-class TempCleanup : public ::testing::Environment {
- public:
-  void TearDown() override {
-    if (!std::getenv("ORTHONAV_KEEP_TEST_FILES")) fs::remove_all(kTempRoot);
-  }
-};
-[[maybe_unused]] const auto* const kCleanup = ::testing::AddGlobalTestEnvironment(new TempCleanup);
-
-// A fresh folder per test, so that tests never see each other's files.
-fs::path temp_dir() {
-  const fs::path dir = kTempRoot / ::testing::UnitTest::GetInstance()->current_test_info()->name();
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+const fs::path kTempRoot = test_support::temp_root("test_score");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
+fs::path temp_dir() { return test_support::temp_dir(kTempRoot); }
 
 // Truth flying north from kOrigin, one record per second, `spacing_m` apart.
 std::vector<TruthRecord> straight_north(int count, double spacing_m) {
