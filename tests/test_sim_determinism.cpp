@@ -233,5 +233,45 @@ TEST(SimOutput, RejectsBadConfiguration) {
   }
 }
 
+TEST(SimOutput, TerrainAndMisregistrationChangeOnlyWhatTheCameraSees) {
+  // GIVEN a short Ftan flight flat, then over the SRTM terrain with a relief and a misregistered map
+  const std::string ftan = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
+  const std::string dem = std::string(ORTHONAV_SHARED_DIR) + "/data/srtm_graubuenden/ftan_srtm3.tif";
+  SimConfig c = small_config(temp_dir("flat"), 3);
+  c.map_path = ftan;
+  c.ground_elevation_m = 1650.0;
+  c.altitude_agl_m = 800.0;  // 2450 m: above the tile's highest ground (2367 m)
+  simulate(c);
+  SimConfig w = c;
+  w.out_dir = temp_dir("world");
+  w.terrain_dem_path = dem;
+  w.relief_rms_m = 20.0;
+  w.misregistration_rms_m = 4.0;
+  w.map_offset_m = 3.0;
+  w.estimator_dem_path = dem;
+  simulate(w);
+  // THEN the flight, its IMU and its truth are the same; the frames differ; flight.yaml says what the
+  // world was and gives the estimator the DEM
+  EXPECT_EQ(slurp(c.out_dir / "truth.csv"), slurp(w.out_dir / "truth.csv"));
+  EXPECT_EQ(slurp(c.out_dir / "imu.csv"), slurp(w.out_dir / "imu.csv"));
+  EXPECT_NE(slurp(c.out_dir / "frames/000005.jpg"), slurp(w.out_dir / "frames/000005.jpg"));
+  const dataset::Dataset ds = dataset::load_dataset(w.out_dir);
+  EXPECT_EQ(ds.flight.dem, dem);
+  EXPECT_NE(ds.flight.notes.find("terrain: " + dem + " + relief RMS 20.0 m"), std::string::npos) << ds.flight.notes;
+  EXPECT_NE(ds.flight.notes.find("map misregistered against the world"), std::string::npos) << ds.flight.notes;
+  // ...and a flight below the mountains stops with what to change
+  SimConfig low = w;
+  low.out_dir = temp_dir("low");
+  low.ground_elevation_m = 1200.0;
+  low.altitude_agl_m = 100.0;
+  try {
+    simulate(low);
+    ADD_FAILURE() << "no error for a flight into the terrain";
+  } catch (const SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("raise --altitude-m"), std::string::npos) << e.what();
+  }
+  for (const fs::path& d : {c.out_dir, w.out_dir, low.out_dir}) fs::remove_all(d);
+}
+
 }  // namespace
 }  // namespace orthonav::sim

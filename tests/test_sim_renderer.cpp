@@ -195,3 +195,94 @@ TEST_F(SimRenderer, ViewOffTheMapReportsMissingImagery) {
 
 }  // namespace
 }  // namespace orthonav::sim
+
+namespace orthonav::sim {
+namespace {
+
+// Renders the blob from a level nadir camera `height_m` above the base ground, the blob `offset_ne_m`
+// from the nadir point and on ground raised by `raise_m` (a mesa flat around the blob); returns the
+// blob's centroid in the image.
+Eigen::Vector2d render_on_relief(const maps::GeoRaster& raster, double height_m, double raise_m,
+                                 const Eigen::Vector2d& offset_ne_m, const geo::CameraModel& cam) {
+  const geo::LatLon blob = raster.latlon_at(kBlobPx);
+  const double ground_alt = 1200.0;
+  const geo::LocalFrame frame({blob.lat_deg, blob.lon_deg, ground_alt});  // the blob at the origin
+  const Terrain mesa = Terrain::sampled(-600.0, -600.0, 1200.0, 1200.0, 5.0, [raise_m](double n, double e) {
+    const double r = std::hypot(n, e);
+    const double up = r < 150.0 ? raise_m : r > 250.0 ? 0.0 : raise_m * (250.0 - r) / 100.0;
+    return -up;
+  });
+  CameraPose pose = camera_pose(cam, Eigen::Vector3d(-offset_ne_m.x(), -offset_ne_m.y(), -height_m),
+                                geo::quat_from_euler({0.0, 0.0, 0.0}));
+  const Renderer renderer(raster, frame, cam, mesa, Misregistration{}, 4);
+  const RenderedView view = renderer.render(pose);
+  cv::Mat grey;
+  cv::extractChannel(view.radiance_bgr, grey, 1);
+  double sw = 0.0, sx = 0.0, sy = 0.0;
+  for (int v = 0; v < cam.height_px; ++v)
+    for (int u = 0; u < cam.width_px; ++u) {
+      const double w = std::max(0.0, grey.at<float>(v, u) - kBackground - 5.0);
+      sw += w, sx += w * u, sy += w * v;
+    }
+  EXPECT_GT(sw, 0.0);
+  return {sx / sw, sy / sw};
+}
+
+}  // namespace
+
+TEST_F(SimRenderer, ReliefDisplacesAPointAsAHandComputedPinholeSays) {
+  // GIVEN a distortion-free 320x240 camera, level, nose north, 400 m above the base ground; the blob
+  // 60 m north and 40 m east of the nadir point. Camera axes (nadir mount): x = east, y = south.
+  const geo::CameraModel cam = make_nadir_camera(320, 240, 60.0, {0.0, 0.0, 0.0, 0.0, 0.0});
+  const double f = cam.fx_px, cx = cam.cx_px, cy = cam.cy_px;
+  const Eigen::Vector2d offset(60.0, 40.0);
+  for (const double raise : {0.0, 100.0, 250.0}) {
+    // WHEN the blob's ground is raised by `raise` (the depth to it is 400 - raise)
+    const Eigen::Vector2d got = render_on_relief(*raster_, 400.0, raise, offset, cam);
+    // THEN it appears at u = cx + f * east / depth, v = cy - f * north / depth
+    const double depth = 400.0 - raise;
+    const Eigen::Vector2d expected(cx + f * offset.y() / depth, cy - f * offset.x() / depth);
+    std::printf("[relief] ground raised %.0f m: blob at (%.2f, %.2f) px, hand-computed (%.2f, %.2f) px\n", raise,
+                got.x(), got.y(), expected.x(), expected.y());
+    EXPECT_LT((got - expected).norm(), 0.3) << "raised " << raise << " m";
+  }
+  // (250 m of relief moves this point f * 72 m * (1/150 - 1/400) = 83 px: the displacement a flat world hid.)
+}
+
+TEST(SimTerrain, RaysMeetTheFirstSurfaceAndTheFieldsAreSmooth) {
+  // A 100 m step 50 m north of the origin: a ray from 50 m up, slanting gently north, meets its wall
+  // (bilinear over the 1 m cell: down = -40 at n = 50.4), not the plateau behind it...
+  const Terrain step = Terrain::sampled(-500.0, -500.0, 1000.0, 1000.0, 1.0,
+                                        [](double n, double) { return n > 50.0 ? -100.0 : 0.0; });
+  const auto hit = step.intersect({0.0, 0.0, -50.0}, Eigen::Vector3d(1.0, 0.0, 0.2).normalized());
+  ASSERT_TRUE(hit.has_value());
+  EXPECT_NEAR(hit->x(), 50.4, 0.05);
+  EXPECT_NEAR(hit->z(), -39.9, 0.05);
+  // ...and one from 300 m up passes over the wall and lands on the plateau.
+  const auto over = step.intersect({0.0, 0.0, -300.0}, Eigen::Vector3d(0.5, 0.0, 1.0).normalized());
+  ASSERT_TRUE(over.has_value());
+  EXPECT_NEAR(over->x(), 100.0, 0.05);
+  EXPECT_NEAR(over->z(), -100.0, 0.05);
+  // Looking up, or starting under the ground: no hit.
+  EXPECT_FALSE(step.intersect({0.0, 0.0, -300.0}, Eigen::Vector3d(0.0, 0.0, -1.0)).has_value());
+  EXPECT_FALSE(step.intersect({100.0, 0.0, -50.0}, Eigen::Vector3d(0.0, 0.0, 1.0)).has_value());
+  // Flat terrain is the old plane exactly.
+  const auto flat = Terrain::flat(10.0).intersect({1.0, 2.0, -90.0}, Eigen::Vector3d(0.1, -0.2, 1.0));
+  ASSERT_TRUE(flat.has_value());
+  EXPECT_DOUBLE_EQ(flat->z(), 10.0);
+  // The smooth field has the RMS asked for (over a large area) and no jumps.
+  const SmoothField field(8.0, 300.0, 42);
+  double s2 = 0.0, max_jump = 0.0;
+  int n = 0;
+  for (double north = -3000.0; north <= 3000.0; north += 25.0)
+    for (double east = -3000.0; east <= 3000.0; east += 25.0, ++n) {
+      const double v = field.at(north, east);
+      s2 += v * v;
+      max_jump = std::max(max_jump, std::abs(field.at(north, east + 1.0) - v));
+    }
+  EXPECT_NEAR(std::sqrt(s2 / n), 8.0, 1.5);
+  EXPECT_LT(max_jump, 1.0);  // per metre: slopes, not steps
+  EXPECT_EQ(SmoothField().at(1.0, 2.0), 0.0);
+}
+
+}  // namespace orthonav::sim

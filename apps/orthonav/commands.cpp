@@ -94,6 +94,17 @@ void add_sim_options(CLI::App* cmd, sim::SimConfig& cfg, std::vector<std::string
   cmd->add_option("--ahrs-yaw-bias-deg", cfg.ahrs_yaw_bias_deg,
                   "the autopilot's heading error at start (default: drawn, 2 deg sigma)")
       ->check(CLI::Range(-30.0, 30.0));
+  cmd->add_option("--terrain", cfg.terrain_dem_path,
+                  "the world's ground follows this DEM (GeoTIFF/VRT, e.g. SRTM; default: flat at --ground-elevation-m)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--relief-m", cfg.relief_rms_m, "synthetic smooth relief (RMS, m) no DEM knows, on top of the terrain");
+  cmd->add_option("--relief-wavelength-m", cfg.relief_wavelength_m, "the relief's typical wavelength");
+  cmd->add_option("--misregistration-m", cfg.misregistration_rms_m,
+                  "the map warped against the world by a smooth field of this RMS per axis (two surveys)");
+  cmd->add_option("--misregistration-wavelength-m", cfg.misregistration_wavelength_m, "the field's typical wavelength");
+  cmd->add_option("--map-offset-m", cfg.map_offset_m, "a global offset of the map against the world, random direction");
+  cmd->add_option("--estimator-dem", cfg.estimator_dem_path, "the DEM written into flight.yaml for the estimator")
+      ->check(CLI::ExistingFile);
 }
 
 sim::SimConfig demo_sim_config(const fs::path& out) {

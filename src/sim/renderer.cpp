@@ -19,7 +19,16 @@ constexpr float kOutside = -1.0e6f;
 
 Renderer::Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const geo::CameraModel& camera,
                    double ground_down_m, int grid_step_px)
-    : source_(source), frame_(frame), camera_(camera), ground_down_m_(ground_down_m), step_(grid_step_px) {
+    : Renderer(source, frame, camera, Terrain::flat(ground_down_m), Misregistration{}, grid_step_px) {}
+
+Renderer::Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const geo::CameraModel& camera,
+                   Terrain terrain, Misregistration misregistration, int grid_step_px)
+    : source_(source),
+      frame_(frame),
+      camera_(camera),
+      terrain_(std::move(terrain)),
+      misregistration_(std::move(misregistration)),
+      step_(grid_step_px) {
   if (step_ < 1 || step_ > 16) throw SimError("renderer grid step must be 1..16 pixels");
   if (source_.image().empty()) throw SimError("renderer: the source raster has no pixels");
   if (source_.image().cols >= SHRT_MAX || source_.image().rows >= SHRT_MAX) {
@@ -59,17 +68,21 @@ Renderer::Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, 
 RenderedView Renderer::render(const CameraPose& pose) const {
   const int w = camera_.width_px, h = camera_.height_px;
   const size_t n_nodes = grid_rays_cam_.size();
-  const double height_m = ground_down_m_ - pose.p_ned_m.z();
-  if (!(height_m > 0.0)) throw SimError("renderer: camera is not above the ground plane");
+  if (!(terrain_.down_m(pose.p_ned_m.x(), pose.p_ned_m.y()) > pose.p_ned_m.z()))
+    throw SimError("renderer: the camera is not above the ground (raise the flight altitude)");
 
-  // Exact rays at the grid nodes -> ground -> lat/lon -> raster pixels.
+  // Exact rays at the grid nodes -> terrain -> (misregistered) map position -> lat/lon -> raster pixels.
   const Eigen::Matrix3d r_cam_to_ned = pose.q_cam_to_ned.toRotationMatrix();
   std::vector<geo::LatLon> latlons(n_nodes);
   std::vector<uint8_t> hit(n_nodes, 0);
+  const bool misregistered = !misregistration_.none();
   for (size_t n = 0; n < n_nodes; ++n) {
     const Eigen::Vector3d ray = r_cam_to_ned * grid_rays_cam_[n];
     if (ray.z() < 1e-3) continue;  // at or above the horizon
-    const Eigen::Vector3d g = pose.p_ned_m + ray * (height_m / ray.z());
+    const auto ground = terrain_.intersect(pose.p_ned_m, ray);
+    if (!ground) continue;
+    Eigen::Vector3d g = *ground;
+    if (misregistered) g.head<2>() += misregistration_.at(g.x(), g.y());
     const geo::LatLonAlt lla = frame_.from_ned(g);
     latlons[n] = {lla.lat_deg, lla.lon_deg};
     hit[n] = 1;

@@ -1,6 +1,7 @@
-// Renders what the nadir camera sees of a georeferenced raster over flat ground: exact rays on a
-// coarse pixel grid (pixel -> NED -> ground -> lat/lon -> raster pixel), bilinear in between, sampled
-// from a mip pyramid blended per pixel by footprint size, so coarse camera pixels do not alias.
+// Renders what the nadir camera sees of a georeferenced raster draped on the world's terrain: exact
+// rays on a coarse pixel grid (pixel -> NED ray -> first hit on the terrain -> misregistered map
+// position -> lat/lon -> raster pixel), bilinear in between, sampled from a mip pyramid blended per
+// pixel by footprint size, so coarse camera pixels do not alias.
 #pragma once
 
 #include <vector>
@@ -12,6 +13,7 @@
 #include "geo/geo.hpp"
 #include "maps/geo_raster.hpp"
 #include "sim/camera.hpp"
+#include "sim/terrain.hpp"
 
 namespace orthonav::sim {
 
@@ -27,6 +29,9 @@ class Renderer {
   // `grid_step_px` (<= 16) is the spacing of the exactly cast rays.
   Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const geo::CameraModel& camera,
            double ground_down_m = 0.0, int grid_step_px = 16);
+  // The world's terrain (rays meet its first surface) and where it shows the raster's content.
+  Renderer(const maps::GeoRaster& source, const geo::LocalFrame& frame, const geo::CameraModel& camera,
+           Terrain terrain, Misregistration misregistration, int grid_step_px = 16);
 
   RenderedView render(const CameraPose& pose) const;
 
@@ -37,7 +42,8 @@ class Renderer {
   maps::GeoRaster source_;
   geo::LocalFrame frame_;
   geo::CameraModel camera_;
-  double ground_down_m_;
+  Terrain terrain_;
+  Misregistration misregistration_;
   int step_;
   int grid_w_, grid_h_;
   std::vector<Eigen::Vector3d> grid_rays_cam_;  // undistorted camera rays (x, y, 1) at grid nodes

@@ -11,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "dataset/dataset.hpp"
+#include "maps/dem.hpp"
 #include "geo/attitude.hpp"
 #include "maps/geo_raster.hpp"
 #include "sim/appearance.hpp"
@@ -18,6 +19,7 @@
 #include "sim/imu.hpp"
 #include "sim/random.hpp"
 #include "sim/renderer.hpp"
+#include "sim/terrain.hpp"
 #include "sim/route.hpp"
 #include "sim/sensor.hpp"
 #include "sim/trajectory.hpp"
@@ -49,6 +51,12 @@ void validate(const SimConfig& c) {
   for (const auto& [a, b] : c.blank_spans_s) {
     if (!(std::isfinite(a) && std::isfinite(b) && b > a)) bad("each blank span must be start,end seconds with end > start");
   }
+  if (!(c.relief_rms_m >= 0.0 && c.relief_rms_m <= 500.0)) bad("--relief-m must be between 0 and 500 m");
+  if (!(c.relief_wavelength_m >= 20.0 && c.relief_wavelength_m <= 1e5)) bad("--relief-wavelength-m must be 20 m or more");
+  if (!(c.misregistration_rms_m >= 0.0 && c.misregistration_rms_m <= 100.0)) bad("--misregistration-m must be between 0 and 100 m");
+  if (!(c.misregistration_wavelength_m >= 20.0 && c.misregistration_wavelength_m <= 1e5))
+    bad("--misregistration-wavelength-m must be 20 m or more");
+  if (!(c.map_offset_m >= 0.0 && c.map_offset_m <= 500.0)) bad("--map-offset-m must be between 0 and 500 m");
 }
 
 maps::GeoRaster open_raster(const std::string& path, const std::string& option, double target_gsd_m) {
@@ -159,7 +167,41 @@ SimSummary simulate(const SimConfig& c) {
   remove_stale_frames(c.out_dir / "frames");
   dataset::write_imu_csv(c.out_dir / "imu.csv", imu);
 
-  const Renderer renderer(render, frame, camera, 0.0, 16);
+  // The world: terrain (DEM and/or synthetic relief) over the render raster's extent, and the map's
+  // misregistration against it.
+  std::optional<maps::Dem> world_dem;
+  if (!c.terrain_dem_path.empty()) {
+    try {
+      world_dem.emplace(maps::Dem::open(c.terrain_dem_path));
+    } catch (const maps::MapError& e) {
+      throw SimError(std::string("--terrain: ") + e.what());
+    }
+  }
+  const SmoothField relief(c.relief_rms_m, c.relief_wavelength_m, derive_seed(c.seed, "relief"));
+  Eigen::Vector2d lo(1e18, 1e18), hi(-1e18, -1e18);
+  {
+    const maps::GeoBounds b = render.bounds();
+    for (double lat : {b.min_lat_deg, b.max_lat_deg})
+      for (double lon : {b.min_lon_deg, b.max_lon_deg}) {
+        const Eigen::Vector3d p = frame.to_ned({lat, lon, c.ground_elevation_m});
+        lo = lo.cwiseMin(p.head<2>());
+        hi = hi.cwiseMax(p.head<2>());
+      }
+  }
+  const double margin = 500.0;
+  Terrain terrain = Terrain::from_world(frame, c.ground_elevation_m, world_dem ? &*world_dem : nullptr, relief,
+                                        lo.x() - margin, lo.y() - margin, hi.x() - lo.x() + 2 * margin,
+                                        hi.y() - lo.y() + 2 * margin);
+  Misregistration misreg;
+  {
+    Rng mrng(derive_seed(c.seed, "misregistration"));
+    const double dir = mrng.uniform(0.0, 2.0 * 3.14159265358979323846);
+    misreg.offset_ne_m = c.map_offset_m * Eigen::Vector2d(std::cos(dir), std::sin(dir));
+    misreg.field_n = SmoothField(c.misregistration_rms_m, c.misregistration_wavelength_m, derive_seed(c.seed, "misreg-n"));
+    misreg.field_e = SmoothField(c.misregistration_rms_m, c.misregistration_wavelength_m, derive_seed(c.seed, "misreg-e"));
+  }
+  const double terrain_top_m = -terrain.min_down_m() + c.ground_elevation_m;
+  const Renderer renderer(render, frame, camera, terrain, misreg, 16);
   const SensorParams sensor_params;
   const SensorModel sensor(sensor_params, cv::Size(camera.width_px, camera.height_px), c.duration_s,
                            derive_seed(c.seed, "sensor"));
@@ -184,7 +226,14 @@ SimSummary simulate(const SimConfig& c) {
       radiance = sensor.cloud_radiance(i);
       ++summary.blank_frames;
     } else {
-      RenderedView view = renderer.render(cam);
+      RenderedView view;
+      try {
+        view = renderer.render(cam);
+      } catch (const SimError& e) {
+        throw SimError(std::string(e.what()) + " at t = " + fmt(t, 1) + " s: the flight altitude is " +
+                       fmt(c.ground_elevation_m + c.altitude_agl_m, 0) + " m, the terrain rises to " +
+                       fmt(terrain_top_m, 0) + " m (raise --altitude-m or --ground-elevation-m)");
+      }
       if (view.missing_fraction > 0.0) ++summary.frames_missing_imagery;
       radiance = view.radiance_bgr;
     }
@@ -241,6 +290,7 @@ SimSummary simulate(const SimConfig& c) {
   info.initial_fix = frame.from_ned(s0.p_ned_m + fix_err);
   info.initial_v_ned_mps = s0.v_ned_mps + Eigen::Vector3d(fix_rng.normal(0.2), fix_rng.normal(0.2), fix_rng.normal(0.2));
   info.ground_elevation_m = c.ground_elevation_m;
+  info.dem = c.estimator_dem_path;
   info.frame_rate_hz = c.frame_rate_hz;
   std::ostringstream notes;
   notes << "orthonav simulator; seed " << c.seed << "; camera sees " << render_path << " with season strength "
@@ -251,6 +301,17 @@ SimSummary simulate(const SimConfig& c) {
     notes << "; cloud-covered frames in";
     for (const auto& [a, b] : c.blank_spans_s) notes << " [" << fmt(a, 1) << ", " << fmt(b, 1) << ") s";
   }
+  if (!terrain.is_flat()) {
+    notes << "; terrain: " << (c.terrain_dem_path.empty() ? "flat" : c.terrain_dem_path) << " + relief RMS "
+          << fmt(c.relief_rms_m, 1) << " m (ground " << fmt(-terrain.max_down_m() + c.ground_elevation_m, 0) << " to "
+          << fmt(terrain_top_m, 0) << " m)";
+  }
+  if (!misreg.none()) {
+    notes << "; map misregistered against the world: a match lands (" << fmt(misreg.offset_ne_m.x(), 2) << ", "
+          << fmt(misreg.offset_ne_m.y(), 2) << ") m N/E of the truth plus a smooth field of RMS "
+          << fmt(c.misregistration_rms_m, 1) << " m per axis";
+  }
+  if (!c.estimator_dem_path.empty()) notes << "; the estimator is given the DEM " << c.estimator_dem_path;
   if (summary.frames_missing_imagery > 0) {
     notes << "; WARNING: " << summary.frames_missing_imagery << " frames show ground without imagery (rendered black)";
   }

@@ -33,6 +33,22 @@ struct SimConfig {
   double season_strength = 1.0;     // 0 = camera sees the map's pixels (photometric noise only), 1 = strong seasonal/temporal change
   // The autopilot's heading error (its yaw minus true yaw) at start; empty: drawn (2 deg sigma).
   std::optional<double> ahrs_yaw_bias_deg;
+  // The world the camera sees (issue #11). terrain_dem_path: the ground follows this DEM (e.g. the
+  // SRTM heights; where it has none, ground_elevation_m); relief_rms_m: a smooth synthetic relief on
+  // top that no DEM knows (wavelengths 0.5-2x relief_wavelength_m). The flight keeps its altitude
+  // ground_elevation_m + altitude_agl_m above the ellipsoid, so the height above ground varies.
+  std::string terrain_dem_path;
+  double relief_rms_m = 0.0;
+  double relief_wavelength_m = 400.0;
+  // The map misregistered against the world (truth stays the world's): a smooth field of this RMS per
+  // axis (wavelengths 0.5-2x misregistration_wavelength_m) plus a global offset of map_offset_m in a
+  // direction drawn from the seed.
+  double misregistration_rms_m = 0.0;
+  double misregistration_wavelength_m = 600.0;
+  double map_offset_m = 0.0;
+  // Written into flight.yaml as the DEM the estimator is given (empty: none, the estimator assumes
+  // flat ground at ground_elevation_m).
+  std::string estimator_dem_path;
   int image_width_px = 960, image_height_px = 720;
   double hfov_deg = 60.0;
   std::string name = "simulated flight";
