@@ -15,8 +15,10 @@
 #include "geo/attitude.hpp"
 #include "maps/geo_raster.hpp"
 #include "sim/camera.hpp"
+#include "sim/random.hpp"
 #include "sim/route.hpp"
 #include "sim/simulator.hpp"
+#include "sim/unknown_sensors.hpp"
 
 namespace orthonav::sim {
 namespace {
@@ -271,6 +273,47 @@ TEST(SimOutput, TerrainAndMisregistrationChangeOnlyWhatTheCameraSees) {
     EXPECT_NE(std::string(e.what()).find("raise --altitude-m"), std::string::npos) << e.what();
   }
   for (const fs::path& d : {c.out_dir, w.out_dir, low.out_dir}) fs::remove_all(d);
+}
+
+TEST(SimOutput, UnknownSensorsAreDrawnFromTheirRangesAndNotToldToTheEstimator) {
+  // The documented ranges hold over many seeds and are used across (not stuck at one value)
+  double lo_off = 1.0, hi_off = 0.0, lo_f = 2.0, hi_f = 0.0;
+  for (uint64_t seed = 0; seed < 500; ++seed) {
+    const UnknownSensors u = UnknownSensors::draw(seed);
+    EXPECT_GE(u.imu_noise_scale, 0.7);
+    EXPECT_LE(u.imu_noise_scale, 1.6);
+    EXPECT_GE(u.ahrs_heading_scale, 0.5);
+    EXPECT_LE(u.ahrs_heading_scale, 2.0);
+    EXPECT_GE(u.baro_drift_scale, 0.5);
+    EXPECT_LE(u.baro_drift_scale, 3.0);
+    EXPECT_GE(u.exposure_s, 0.002);
+    EXPECT_LE(u.exposure_s, 0.012);
+    EXPECT_LE(u.exposure_jitter_sigma_s, 0.008);
+    lo_off = std::min(lo_off, u.time_offset_s), hi_off = std::max(hi_off, u.time_offset_s);
+    lo_f = std::min(lo_f, u.focal_scale), hi_f = std::max(hi_f, u.focal_scale);
+  }
+  EXPECT_LT(lo_off, 0.005);
+  EXPECT_GT(hi_off, 0.075);
+  EXPECT_LT(lo_f, 0.982);
+  EXPECT_GT(hi_f, 1.018);
+  // A flight with them keeps its trajectory (truth) and the nominal camera in flight.yaml; its IMU
+  // and frames differ, and the notes record what was drawn
+  SimConfig c = small_config(temp_dir("nominal"), 4);
+  simulate(c);
+  SimConfig u = c;
+  u.out_dir = temp_dir("unknown");
+  u.unknown_sensors = true;
+  simulate(u);
+  EXPECT_EQ(slurp(c.out_dir / "truth.csv"), slurp(u.out_dir / "truth.csv"));
+  EXPECT_NE(slurp(c.out_dir / "imu.csv"), slurp(u.out_dir / "imu.csv"));
+  EXPECT_NE(slurp(c.out_dir / "frames/000005.jpg"), slurp(u.out_dir / "frames/000005.jpg"));
+  const dataset::Dataset a = dataset::load_dataset(c.out_dir), b = dataset::load_dataset(u.out_dir);
+  EXPECT_EQ(a.flight.camera.fx_px, b.flight.camera.fx_px);
+  EXPECT_EQ(a.flight.camera.distortion, b.flight.camera.distortion);
+  EXPECT_NE(b.flight.notes.find("unknown sensors: " + UnknownSensors::draw(derive_seed(4, "unknown-sensors")).describe()),
+            std::string::npos)
+      << b.flight.notes;
+  for (const fs::path& d : {c.out_dir, u.out_dir}) fs::remove_all(d);
 }
 
 }  // namespace

@@ -103,6 +103,9 @@ void add_sim_options(CLI::App* cmd, sim::SimConfig& cfg, std::vector<std::string
                   "the map warped against the world by a smooth field of this RMS per axis (two surveys)");
   cmd->add_option("--misregistration-wavelength-m", cfg.misregistration_wavelength_m, "the field's typical wavelength");
   cmd->add_option("--map-offset-m", cfg.map_offset_m, "a global offset of the map against the world, random direction");
+  cmd->add_flag("--unknown-sensors", cfg.unknown_sensors,
+                "draw sensor errors the estimator is not told (IMU/AHRS/baro noise, focal length, distortion, "
+                "camera time offset, exposure)");
   cmd->add_option("--estimator-dem", cfg.estimator_dem_path, "the DEM written into flight.yaml for the estimator")
       ->check(CLI::ExistingFile);
 }

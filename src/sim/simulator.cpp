@@ -23,6 +23,7 @@
 #include "sim/route.hpp"
 #include "sim/sensor.hpp"
 #include "sim/trajectory.hpp"
+#include "sim/unknown_sensors.hpp"
 
 namespace orthonav::sim {
 
@@ -157,9 +158,31 @@ SimSummary simulate(const SimConfig& c) {
   const geo::LocalFrame frame = flight_frame(route, c.ground_elevation_m);
   const Trajectory traj = fly_route(route, setup);
 
+  // What the estimator is not told (drawn from its own seed stream: the other streams stay the same).
+  const UnknownSensors unknown =
+      c.unknown_sensors ? UnknownSensors::draw(derive_seed(c.seed, "unknown-sensors")) : UnknownSensors{};
+  ImuNoiseModel imu_model = ImuNoiseModel::mems();
+  if (c.unknown_sensors) {
+    const double k = unknown.imu_noise_scale;
+    imu_model.gyro_noise_density_radps_per_rthz *= k;
+    imu_model.gyro_bias_instability_radps *= k;
+    imu_model.gyro_turn_on_bias_sigma_radps *= k;
+    imu_model.accel_noise_density_mps2_per_rthz *= k;
+    imu_model.accel_bias_instability_mps2 *= k;
+    imu_model.accel_turn_on_bias_sigma_mps2 *= k;
+  }
+  // The camera that takes the pictures; flight.yaml gets the calibrated (nominal) one.
+  geo::CameraModel true_camera = camera;
+  if (c.unknown_sensors) {
+    true_camera.fx_px *= unknown.focal_scale;
+    true_camera.fy_px *= unknown.focal_scale;
+    true_camera.distortion[0] += unknown.k1_delta;
+    true_camera.distortion[1] += unknown.k2_delta;
+  }
+  Rng jitter_rng(derive_seed(c.seed, "exposure-jitter"));
+
   // IMU over [0, duration].
-  const std::vector<dataset::ImuSample> imu =
-      add_imu_errors(exact_imu(traj), ImuNoiseModel::mems(), derive_seed(c.seed, "imu"));
+  const std::vector<dataset::ImuSample> imu = add_imu_errors(exact_imu(traj), imu_model, derive_seed(c.seed, "imu"));
 
   std::error_code ec;
   std::filesystem::create_directories(c.out_dir / "frames", ec);
@@ -201,11 +224,17 @@ SimSummary simulate(const SimConfig& c) {
     misreg.field_e = SmoothField(c.misregistration_rms_m, c.misregistration_wavelength_m, derive_seed(c.seed, "misreg-e"));
   }
   const double terrain_top_m = -terrain.min_down_m() + c.ground_elevation_m;
-  const Renderer renderer(render, frame, camera, terrain, misreg, 16);
-  const SensorParams sensor_params;
+  const Renderer renderer(render, frame, true_camera, terrain, misreg, 16);
+  SensorParams sensor_params;
+  if (c.unknown_sensors) sensor_params.exposure_s = unknown.exposure_s;
   const SensorModel sensor(sensor_params, cv::Size(camera.width_px, camera.height_px), c.duration_s,
                            derive_seed(c.seed, "sensor"));
   TelemetryNoiseModel telemetry_model;
+  if (c.unknown_sensors) {
+    telemetry_model.yaw_bias_turn_on_sigma_rad *= unknown.ahrs_heading_scale;
+    telemetry_model.yaw_bias_random_walk_rad_per_rts *= unknown.ahrs_heading_scale;
+    telemetry_model.baro_drift_random_walk_m_per_rts *= unknown.baro_drift_scale;
+  }
   if (c.ahrs_yaw_bias_deg) telemetry_model.yaw_bias_turn_on_rad = geo::deg2rad(*c.ahrs_yaw_bias_deg);
   TelemetrySynth telemetry(telemetry_model, derive_seed(c.seed, "telemetry"));
 
@@ -216,9 +245,16 @@ SimSummary simulate(const SimConfig& c) {
   const Eigen::Vector2d principal(camera.cx_px, camera.cy_px);
   const int n_frames = static_cast<int>(setup.frame_times_s.size());
   for (int i = 0; i < n_frames; ++i) {
-    const double t = setup.frame_times_s[i];
+    const double t = setup.frame_times_s[i];  // the frame's timestamp (telemetry and truth are at it)
     const Pose pose = traj.at(t);
-    const CameraPose cam = camera_pose(camera, pose.p_ned_m, pose.q_body_to_ned);
+    // The exposure: after the timestamp by the camera-IMU offset, with jitter (unknown sensors).
+    double t_exp = t;
+    if (c.unknown_sensors) {
+      t_exp = std::clamp(t + unknown.time_offset_s + jitter_rng.normal(unknown.exposure_jitter_sigma_s), 0.0,
+                         c.duration_s - 0.5 * sensor_params.exposure_s);
+    }
+    const Pose exposed = traj.at(t_exp);
+    const CameraPose cam = camera_pose(true_camera, exposed.p_ned_m, exposed.q_body_to_ned);
     const bool blank = std::any_of(c.blank_spans_s.begin(), c.blank_spans_s.end(),
                                    [t](const auto& s) { return t >= s.first && t < s.second; });
     cv::Mat radiance;
@@ -239,10 +275,11 @@ SimSummary simulate(const SimConfig& c) {
     }
     // Image motion of the scene centre during the exposure (translation and rotation).
     Eigen::Vector2d blur = Eigen::Vector2d::Zero();
-    if (const auto g = ground_point(camera, cam, principal, 0.0)) {
-      const Pose a = traj.at(t - 0.5 * kExposureS), b = traj.at(t + 0.5 * kExposureS);
-      const auto pa = project(camera, camera_pose(camera, a.p_ned_m, a.q_body_to_ned), *g);
-      const auto pb = project(camera, camera_pose(camera, b.p_ned_m, b.q_body_to_ned), *g);
+    if (const auto g = ground_point(true_camera, cam, principal, 0.0)) {
+      const double half = 0.5 * sensor_params.exposure_s;
+      const Pose a = traj.at(t_exp - half), b = traj.at(t_exp + half);
+      const auto pa = project(true_camera, camera_pose(true_camera, a.p_ned_m, a.q_body_to_ned), *g);
+      const auto pb = project(true_camera, camera_pose(true_camera, b.p_ned_m, b.q_body_to_ned), *g);
       if (pa && pb) blur = *pb - *pa;
     }
     const cv::Mat image = sensor.expose(radiance, t, blur, i);
@@ -312,6 +349,7 @@ SimSummary simulate(const SimConfig& c) {
           << fmt(c.misregistration_rms_m, 1) << " m per axis";
   }
   if (!c.estimator_dem_path.empty()) notes << "; the estimator is given the DEM " << c.estimator_dem_path;
+  if (c.unknown_sensors) notes << "; unknown sensors: " << unknown.describe();
   if (summary.frames_missing_imagery > 0) {
     notes << "; WARNING: " << summary.frames_missing_imagery << " frames show ground without imagery (rendered black)";
   }

@@ -46,6 +46,10 @@ struct SimConfig {
   double misregistration_rms_m = 0.0;
   double misregistration_wavelength_m = 600.0;
   double map_offset_m = 0.0;
+  // Sensors the estimator does not know (sim/unknown_sensors.hpp): IMU/AHRS/baro noise scaled, the
+  // camera's focal length and distortion off its calibration, a camera-IMU time offset, exposure
+  // jitter and a longer exposure, drawn from the seed; flight.yaml keeps the nominal camera.
+  bool unknown_sensors = false;
   // Written into flight.yaml as the DEM the estimator is given (empty: none, the estimator assumes
   // flat ground at ground_elevation_m).
   std::string estimator_dem_path;
