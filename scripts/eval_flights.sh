@@ -55,7 +55,7 @@ FLIGHTS=(
   "heldout|naip_2012_on_2020|1200|${NAIP}_20200831.tif|${NAIP}_20120731.tif|$NAIP_OPTS"
   "heldout|ftan_0p41_on_0p20_auto|1300|$FTAN20|$FTAN41|--altitude-m 600 --speed-mps 25 --ground-elevation-m 1650 $FTAN_TERRAIN"
   "heldout|landquart_auto_fast|1400|$LANDQ|$LANDQ|--altitude-m 700 --speed-mps 32 --ground-elevation-m 525 $LANDQ_TERRAIN"
-  "heldout|banepa_auto|1500|$BANEPA|$BANEPA|--altitude-m 300 --speed-mps 20 --ground-elevation-m 1450"
+  "heldout|banepa_300m_20mps|1500|$BANEPA|$BANEPA|--route $ROOT/scripts/flights/banepa_route.csv --altitude-m 300 --speed-mps 20 --ground-elevation-m 1450"
 )
 
 # Aggregates runs.tsv (flight, within20 %, median m, max m, calib1 %, calib2 %, direct, voted, false,
