@@ -11,25 +11,12 @@
 # SEEDS (default 10) runs per flight, seeds BASE+1..BASE+SEEDS with BASE per flight below; DURATION
 # (default 240 s); WORLD_OFF=1 turns the world effects off (the old flat, known-sensor world).
 set -euo pipefail
-cd "$(dirname "$0")/.."
-ROOT=$(pwd)
-DATA=${ORTHONAV_SHARED_DIR:-$ROOT/../shared}/data
-OUT=${1:-build/eval-flights}
-shift || true
-SETS=${*:-dev heldout}
-BIN=${ORTHONAV_BIN:-$ROOT/build/bin/orthonav}
-[ -x "$BIN" ] || bash scripts/build.sh
-[ -d "$DATA" ] || { echo "eval_flights: $DATA not found (the shared data folder beside the repository)" >&2; exit 2; }
+source "$(dirname "$0")/flight_data.sh"
+flight_setup eval_flights build/eval-flights "$@"
+SETS=${ARGS[*]:-dev heldout}
 SEEDS=${SEEDS:-10}
 DURATION=${DURATION:-240}
 
-NAIP=$DATA/naip_nd_2009_2020_4dates/m_4709963_se_14_1
-FTAN20=$DATA/swissimage_ftan/full_0p20m/mosaic_0p20m.vrt
-FTAN41=$DATA/swissimage_ftan/half_0p41m/mosaic_0p41m.vrt
-FTAN_DEM=$DATA/srtm_graubuenden/ftan_srtm3.tif
-LANDQ=$DATA/swissimage_landquart/full_0p41m/mosaic_0p41m.vrt
-LANDQ_DEM=$DATA/srtm_graubuenden/landquart_srtm3.tif
-BANEPA=$DATA/openaerialmap_banepa/half_0p26m/mosaic_0p26m.vrt
 BLANKS="--blank 60:70 --blank 120:132 --blank 180:190"
 NAIP_OPTS="--route $ROOT/scripts/flights/naip_route.csv --altitude-m 800 --speed-mps 30 --ground-elevation-m 450"
 if [ -n "${WORLD_OFF:-}" ]; then

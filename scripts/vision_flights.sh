@@ -11,21 +11,9 @@
 # Needs ../shared/data beside the repository. Prints one summary line per flight and writes
 # OUT_DIR/summary.md; each flight's dataset and report stay under OUT_DIR/<flight>/.
 set -euo pipefail
-cd "$(dirname "$0")/.."
-ROOT=$(pwd)
-DATA=${ORTHONAV_SHARED_DIR:-$ROOT/../shared}/data
-OUT=${1:-build/vision-flights}
-shift || true
-BIN=${ORTHONAV_BIN:-$ROOT/build/bin/orthonav}  # ORTHONAV_BIN: another build, for before/after figures
-[ -x "$BIN" ] || bash scripts/build.sh
-[ -d "$DATA" ] || { echo "vision_flights: $DATA not found (the shared data folder beside the repository)" >&2; exit 2; }
-mkdir -p "$OUT"
-
-NAIP=$DATA/naip_nd_2009_2020_4dates/m_4709963_se_14_1
-FTAN20=$DATA/swissimage_ftan/full_0p20m/mosaic_0p20m.vrt
-FTAN41=$DATA/swissimage_ftan/half_0p41m/mosaic_0p41m.vrt
-LANDQ=$DATA/swissimage_landquart/full_0p41m/mosaic_0p41m.vrt
-BANEPA=$DATA/openaerialmap_banepa/half_0p26m/mosaic_0p26m.vrt
+source "$(dirname "$0")/flight_data.sh"
+flight_setup vision_flights build/vision-flights "$@"
+set -- "${ARGS[@]+"${ARGS[@]}"}"
 
 # name | map | camera imagery | simulate options
 FLIGHTS=(

@@ -9,23 +9,12 @@
 # SEEDS="7 8" sets the seeds (default 7), DURATION the flight length (default 180 s). Prints one table
 # row per case and seed (summary.md); the flight notes (flight.yaml) say what each world was.
 set -euo pipefail
-cd "$(dirname "$0")/.."
-ROOT=$(pwd)
-DATA=${ORTHONAV_SHARED_DIR:-$ROOT/../shared}/data
-OUT=${1:-build/world-flights}
-shift || true
-BIN=${ORTHONAV_BIN:-$ROOT/build/bin/orthonav}
-[ -x "$BIN" ] || bash scripts/build.sh
-[ -d "$DATA" ] || { echo "world_flights: $DATA not found (the shared data folder beside the repository)" >&2; exit 2; }
-mkdir -p "$OUT"
+source "$(dirname "$0")/flight_data.sh"
+flight_setup world_flights build/world-flights "$@"
+set -- "${ARGS[@]+"${ARGS[@]}"}"
 SEEDS=${SEEDS:-7}
 DURATION=${DURATION:-180}
 
-FTAN20=$DATA/swissimage_ftan/full_0p20m/mosaic_0p20m.vrt
-FTAN41=$DATA/swissimage_ftan/half_0p41m/mosaic_0p41m.vrt
-FTAN_DEM=$DATA/srtm_graubuenden/ftan_srtm3.tif
-LANDQ=$DATA/swissimage_landquart/full_0p41m/mosaic_0p41m.vrt
-LANDQ_DEM=$DATA/srtm_graubuenden/landquart_srtm3.tif
 FTAN="$FTAN41|$FTAN20|--route $ROOT/data/demo_route.csv --altitude-m 500 --speed-mps 25 --ground-elevation-m 1650 --blank 60:70 --blank 120:132"
 LQ="$LANDQ|$LANDQ|--altitude-m 500 --speed-mps 25 --ground-elevation-m 525 --blank 60:70 --blank 120:132"
 
