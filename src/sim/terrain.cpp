@@ -71,14 +71,13 @@ Terrain Terrain::from_world(const geo::LocalFrame& frame, double ground_elevatio
                             double extent_east_m, double spacing_m) {
   if (!dem && relief.rms() == 0.0) return flat(0.0);
   return sampled(north0_m, east0_m, extent_north_m, extent_east_m, spacing_m, [&](double n, double e) {
+    const geo::LatLonAlt p = frame.from_ned({n, e, 0.0});
     double h = ground_elevation_m;
     if (dem) {
-      const geo::LatLonAlt p = frame.from_ned({n, e, 0.0});
       if (const auto z = dem->elevation_m({p.lat_deg, p.lon_deg})) h = *z;
     }
     h += relief.at(n, e);
     // Exact: the tangent plane's down of a point at height h above the ellipsoid there.
-    const geo::LatLonAlt p = frame.from_ned({n, e, 0.0});
     return frame.to_ned({p.lat_deg, p.lon_deg, h}).z();
   });
 }
