@@ -241,3 +241,55 @@ TEST(VisualOdometry, BadInputAndOrthorectification) {
   r = vo2.process({0.66, cv::Mat(100, 700, CV_8UC3), att, 300.0});
   EXPECT_TRUE(r.tracking_lost);
 }
+
+// After frames are lost (a 6 s gap at 25 m/s) LK starts from the last motion (at most 3x it) and
+// misses by ~125 m; ORB feature matching re-acquires the pair with no prior, through the same fit
+// and gates. Without re-acquisition the same pair is lost.
+TEST(VisualOdometry, ReacquiresMotionBeyondLkWithFeatures) {
+  const auto cam = vo_camera();
+  const double h_m = 400.0, v_mps = 25.0, heading_deg = 40.0;
+  const geo::EulerRad att{0.0, geo::deg2rad(2.0), geo::deg2rad(heading_deg)};
+  const geo::LatLon p0 = geo::destination(ftan().bounds().center(), 225.0, 300.0);
+  auto at = [&](double t_s) { return geo::destination(p0, heading_deg, v_mps * t_s); };
+  auto frame = [&](double t_s) { return VoFrame{t_s, render_view(ftan(), cam, {at(t_s), att, h_m}), att, h_m}; };
+  const std::vector<double> times{0.0, 1.0 / 3, 2.0 / 3, 1.0, 7.0};
+  std::vector<VoFrame> frames;
+  for (double t : times) frames.push_back(frame(t));
+  const geo::LocalFrame lf({at(1.0).lat_deg, at(1.0).lon_deg, 0.0});
+  const Eigen::Vector3d ned = lf.to_ned({at(7.0).lat_deg, at(7.0).lon_deg, 0.0});
+  const Eigen::Vector2d truth(ned.x(), ned.y());
+
+  for (const bool reacquire : {false, true}) {
+    VoOptions o;
+    if (!reacquire) o.reacquire_features = 0;
+    VisualOdometry vo(cam, o);
+    VoResult r;
+    for (size_t i = 0; i + 1 < frames.size(); ++i) {
+      r = vo.process(frames[i]);
+      if (i > 0) {
+        EXPECT_TRUE(r.valid) << r.reason;
+        EXPECT_FALSE(r.reacquired);  // LK follows the steady motion by itself
+      }
+    }
+    r = vo.process(frames.back());
+    std::printf("[vision] VO after a 6 s gap, re-acquisition %s: valid %d (%s), %d inliers, error %.2f m\n",
+                reacquire ? "on" : "off", int(r.valid), r.reason.c_str(), r.inliers,
+                r.valid ? (r.displacement_ne_m - truth).norm() : -1.0);
+    if (!reacquire) {
+      EXPECT_FALSE(r.valid);
+      EXPECT_TRUE(r.tracking_lost);
+      EXPECT_NE(r.loss, VoLoss::kNone);
+      continue;
+    }
+    ASSERT_TRUE(r.valid) << r.reason;
+    EXPECT_TRUE(r.reacquired);
+    EXPECT_EQ(r.loss, VoLoss::kNone);
+    const Eigen::Vector2d e = r.displacement_ne_m - truth;
+    EXPECT_LT(e.norm(), 3.0);
+    EXPECT_LE(double(e.transpose() * r.cov_ne_m2.inverse() * e), 9.0);  // inside 3 sigma
+    // The next pair is back on LK, started from the re-acquired motion.
+    r = vo.process(frame(7.0 + 1.0 / 3));
+    EXPECT_TRUE(r.valid) << r.reason;
+    EXPECT_FALSE(r.reacquired);
+  }
+}

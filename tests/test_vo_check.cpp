@@ -78,7 +78,8 @@ TEST(VoCheck, RealGeotaggedPhotoSequence) {
               r.frames, r.valid, r.segments, r.segment_length_m, r.segment_drift_percent, r.drift_percent);
   EXPECT_TRUE(r.heading_chained);
   EXPECT_EQ(r.frames, 75);
-  EXPECT_GE(r.valid, 45);                 // measured 53 of 74 pairs
-  EXPECT_GT(r.segment_length_m, 300.0);   // measured 430 m of the 744 m
-  EXPECT_LT(r.segment_drift_percent, 8.0);  // measured 4.8 % (consumer GPS noise alone is ~5 m per fix)
+  EXPECT_GE(r.valid, 70);                 // measured 74 of 74 pairs (53 with LK alone)
+  EXPECT_GT(r.segment_length_m, 700.0);   // measured one segment, the whole 744 m
+  EXPECT_LT(r.drift_percent, 3.0);        // measured 1.2 % (consumer GPS noise alone is ~5 m per fix)
+  EXPECT_LT(r.segment_drift_percent, 3.0);
 }

@@ -58,6 +58,11 @@ void print_report(const replay::ReplayReport& report) {
   } else {
     std::cout << score::summary_text(report.score);
   }
+  if (report.vo) {
+    const auto& v = *report.vo;
+    std::cout << "visual odometry: " << v.valid << " of " << v.frames << " frames (" << v.reacquired
+              << " re-acquired by feature matching), " << v.lost << " lost, " << v.fused << " fused\n";
+  }
   if (report.fixes) {
     const auto& f = *report.fixes;
     std::cout << "satellite matching: " << f.matches_tried << " tried, " << f.fixes << " fixes (" << f.fused
@@ -238,7 +243,11 @@ void add_vo(CLI::App& app, Action& action) {
       replay::VoCheckOptions o;
       if (*height > 0) o.first_height_agl_m = *height;
       const auto r = replay::check_vo(ds, dataset::load_truth(*dir), o);
-      std::cout << "frames " << r.frames << ", VO valid " << r.valid << ", lost (bridged) " << r.lost << "\n"
+      std::string causes;
+      for (const auto& [cause, n] : r.losses) causes += (causes.empty() ? " (" : ", ") + cause + " " + std::to_string(n);
+      if (!causes.empty()) causes += ")";
+      std::cout << "frames " << r.frames << ", VO valid " << r.valid << " (" << r.reacquired
+                << " re-acquired by feature matching), lost (bridged) " << r.lost << causes << "\n"
                 << "VO ms/frame mean " << r.vo_ms_mean << ", max " << r.vo_ms_max << "\n"
                 << "path " << r.path_length_m << " m; after alignment: ATE rms " << r.ate_rms_m << " m, final error "
                 << r.final_error_m << " m = " << r.drift_percent << " % of distance; fitted scale " << r.fitted_scale

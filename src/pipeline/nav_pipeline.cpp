@@ -114,6 +114,7 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
     if (vo.tracking_lost) ++stats_.vo_lost;
     if (vo.valid) {
       ++stats_.vo_valid;
+      stats_.vo_reacquired += vo.reacquired;
       const auto outcome = filter_.on_vo({vo.t0_s, vo.t1_s, vo.displacement_ne_m, vo.cov_ne_m2});
       accepted(outcome) ? ++stats_.vo_fused : ++stats_.vo_rejected;
     }

@@ -78,6 +78,7 @@ struct PipelineConfig {
 struct PipelineStats {
   long frames = 0;
   long vo_valid = 0, vo_lost = 0;
+  long vo_reacquired = 0;  // of vo_valid: found by feature matching after LK lost the pair
   long vo_fused = 0, vo_rejected = 0;
   long keyframes = 0, matches_tried = 0, matches_ok = 0;
   long fixes_fused = 0, fixes_rejected = 0;

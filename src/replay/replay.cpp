@@ -303,6 +303,10 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   report.out_dir = out_dir;
   report.frames_unreadable = run_result.frames_unreadable;
   report.estimator_name = navigator->name();
+  if (nav) {
+    const auto& st = nav->stats();
+    report.vo = VoSummary{st.frames, st.vo_valid, st.vo_reacquired, st.vo_lost, st.vo_fused};
+  }
 
   // Truth is read only now, after the estimator is done with the flight.
   const auto truth = dataset::load_truth(dataset_dir);

@@ -64,6 +64,11 @@ struct FixSummary {
   std::optional<BaselineComparison> baseline;
 };
 
+// Visual odometry over the replay (frames with a camera attitude and height).
+struct VoSummary {
+  long frames = 0, valid = 0, reacquired = 0, lost = 0, fused = 0;
+};
+
 struct ReplayReport {
   score::Score score;
   std::filesystem::path out_dir;
@@ -71,6 +76,7 @@ struct ReplayReport {
   long frames_unreadable = 0;
   std::string estimator_name;
   std::optional<FixSummary> fixes;  // when the estimator matched against a map
+  std::optional<VoSummary> vo;      // when the estimator ran the pipeline
 };
 
 // The `orthonav replay` job: load, run the default estimator, write estimates.csv, timings.json

@@ -26,7 +26,7 @@ VoCheckResult check_vo(const dataset::Dataset& ds, const std::vector<dataset::Tr
   if (out.heading_chained) {
     // The heading is whatever VO measured last: the rotation between frames is the measurement
     // itself, not a residual to gate on, and the height is only approximately known.
-    vo_opt.max_rotation_deg = 60.0;
+    vo_opt.max_rotation_deg = 180.0;
     vo_opt.max_scale_dev = 0.5;
     // An unknown camera tilt bends the level-ground projection (perspective): looser fit.
     vo_opt.ransac_px = std::max(vo_opt.ransac_px, 4.0);
@@ -76,26 +76,37 @@ VoCheckResult check_vo(const dataset::Dataset& ds, const std::vector<dataset::Tr
       vf.attitude = {geo::deg2rad(f.roll_deg.value_or(0.0)), geo::deg2rad(f.pitch_deg.value_or(0.0)),
                      geo::deg2rad(*f.yaw_deg)};
     } else {
-      vf.attitude = {0.0, 0.0, yaw_rad};
+      // Every frame in its own heading (yaw 0): VO then measures the whole rotation between two
+      // frames, and its displacement is in the previous frame's axes (turned by yaw_rad below).
+      // (Giving VO the chained yaw instead makes each residual relative to a yaw the previous
+      // frame was not projected with: the chain oscillates.)
+      vf.attitude = {0.0, 0.0, 0.0};
     }
     const vision::VoResult r = vo.process(vf);
-    spdlog::debug("VO check t={:.2f} valid={} d_ne=({:.2f},{:.2f}) rot={:.2f} scale={:.3f} tracked={} inliers={} {}",
-                  f.t_s, r.valid, r.displacement_ne_m.x(), r.displacement_ne_m.y(), r.rotation_residual_deg,
-                  r.scale_residual, r.tracked, r.inliers, r.reason);
+    const auto t_now = truth_at(f.t_s), t_before = truth_at(t_prev);
+    const double truth_step_m = t_now && t_before ? (*t_now - *t_before).norm() : 0.0;
+    spdlog::debug("VO check t={:.2f} valid={}{} |d|={:.2f} m (truth {:.2f} m) rot={:.2f} scale={:.3f} tracked={} "
+                  "inliers={} {}",
+                  f.t_s, r.valid, r.reacquired ? " (re-acquired)" : "", r.displacement_ne_m.norm(), truth_step_m,
+                  r.rotation_residual_deg, r.scale_residual, r.tracked, r.inliers, r.reason);
     ++out.frames;
     ms_total += r.ms;
     out.vo_ms_max = std::max(out.vo_ms_max, r.ms);
     const double dt = f.t_s - t_prev;
     if (r.valid) {
       ++out.valid;
-      const Eigen::Vector2d d_en(r.displacement_ne_m.y(), r.displacement_ne_m.x());
+      out.reacquired += r.reacquired;
+      Eigen::Vector2d d_en(r.displacement_ne_m.y(), r.displacement_ne_m.x());
+      // Previous frame's axes -> the chained frame: turned by its heading (clockwise from north).
+      if (out.heading_chained) d_en = Eigen::Rotation2Dd(-yaw_rad) * d_en;
       p_en += d_en;
       if (dt > 0) v_en = d_en / dt, have_velocity = true;
-      // The frame was projected with the previous heading; VO's residual rotation is the turn
-      // (a counter-clockwise ground rotation is a heading decrease).
+      // VO's rotation is the turn between the two frames (a counter-clockwise ground rotation is
+      // a heading decrease).
       if (out.heading_chained) yaw_rad -= r.rotation_residual_deg / kRadToDeg;
     } else if (out.frames > 1) {
       ++out.lost;
+      ++out.losses[vision::to_string(r.loss)];
       if (have_velocity) p_en += v_en * dt;
       if (!segments.back().vo.empty()) segments.emplace_back();
     }

@@ -5,6 +5,7 @@
 // after a least-squares similarity (or rigid, when the heading and height are known) alignment.
 #pragma once
 
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -27,6 +28,8 @@ struct VoCheckResult {
   int frames = 0;
   int valid = 0;             // frame pairs with a usable displacement
   int lost = 0;              // bridged at the last velocity
+  int reacquired = 0;        // of the valid pairs: found by feature matching after LK failed
+  std::map<std::string, int> losses;  // lost pairs by cause (vision::to_string(VoLoss))
   bool heading_chained = false;
   double vo_ms_mean = 0.0, vo_ms_max = 0.0;
   double path_length_m = 0.0;  // of the truth

@@ -803,6 +803,7 @@ void Service::after_step(double now) {
                         {"frames", st.frames},
                         {"vo_valid", st.vo_valid},
                         {"vo_lost", st.vo_lost},
+                        {"vo_reacquired", st.vo_reacquired},
                         {"keyframes", st.keyframes},
                         {"matches_tried", st.matches_tried},
                         {"matches_dropped", st.matches_dropped},

@@ -1,6 +1,7 @@
 #include "vision/visual_odometry.hpp"
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
@@ -58,6 +59,19 @@ std::optional<cv::Point2f> coarse_shift(const cv::Mat& prev, const cv::Mat& cur,
 
 }  // namespace
 
+const char* to_string(VoLoss loss) {
+  switch (loss) {
+    case VoLoss::kNone: return "none";
+    case VoLoss::kFirstFrame: return "first_frame";
+    case VoLoss::kBadInput: return "bad_input";
+    case VoLoss::kNoTexture: return "no_texture";
+    case VoLoss::kFewTracks: return "few_tracks";
+    case VoLoss::kNoConsensus: return "no_consensus";
+    case VoLoss::kInconsistent: return "inconsistent";
+  }
+  return "unknown";
+}
+
 VisualOdometry::VisualOdometry(const geo::CameraModel& camera, VoOptions options)
     : camera_(camera), o_(options), s_(std::make_shared<State>()) {}
 
@@ -103,6 +117,97 @@ std::vector<cv::Point2f> detect_corners(const cv::Mat& img, const VoOptions& o, 
   return out;
 }
 
+
+// ORB matches between two processing images (Lowe's ratio test, one match per current feature):
+// point pairs (previous, current) in processing pixels, found without any motion prior.
+void match_features(const cv::Mat& prev, const cv::Mat& cur, const VoOptions& o, std::vector<cv::Point2f>& p0,
+                    std::vector<cv::Point2f>& p1) {
+  p0.clear(), p1.clear();
+  const cv::Ptr<cv::ORB> orb = cv::ORB::create(o.reacquire_features);
+  std::vector<cv::KeyPoint> k0, k1;
+  cv::Mat d0, d1;
+  orb->detectAndCompute(prev, cv::noArray(), k0, d0);
+  orb->detectAndCompute(cur, cv::noArray(), k1, d1);
+  if (d0.rows < 2 || d1.rows < 2) return;
+  cv::BFMatcher bf(cv::NORM_HAMMING);
+  std::vector<std::vector<cv::DMatch>> knn;
+  bf.knnMatch(d1, d0, knn, 2);
+  for (const auto& m : knn) {
+    if (m.size() < 2 || m[0].distance >= o.reacquire_ratio * m[1].distance) continue;
+    p0.push_back(k0[size_t(m[0].trainIdx)].pt);
+    p1.push_back(k1[size_t(m[0].queryIdx)].pt);
+  }
+}
+
+// What the ground fit needs besides the point pairs.
+struct FitContext {
+  double gsd_proc_m = 0.0;       // ground size of a processing pixel at nadir
+  double height_mean_m = 0.0;    // of the two frames
+  double heading_sigma_rad = 0.0;
+};
+
+// The aircraft displacement from point pairs on the ground (a: current frame, b: previous frame,
+// east/north metres from each frame's nadir point): a robust similarity b = s R a + t; t is where
+// the current nadir lies in the previous frame's ground coordinates. Its covariance adds what the
+// images cannot reveal: attitude noise (x height), heading error (across the motion), height error
+// (along it). False with r.reason / r.loss set when no consistent motion explains the pairs.
+bool fit_ground_motion(const std::vector<cv::Point2f>& a, const std::vector<cv::Point2f>& b, const FitContext& c,
+                       const VoOptions& o, VoResult& r, Eigen::Vector2d& t_en) {
+  r.tracked = int(a.size());
+  if (r.tracked < o.min_inliers) {
+    r.reason = "too few tracked corners (" + std::to_string(r.tracked) + ")";
+    r.loss = VoLoss::kFewTracks;
+    return false;
+  }
+  std::vector<unsigned char> inl;
+  const cv::Mat m = cv::estimateAffinePartial2D(a, b, inl, cv::RANSAC, o.ransac_px * c.gsd_proc_m, 2000, 0.995, 10);
+  int n = 0;
+  for (auto v : inl) n += v;
+  r.inliers = n;
+  if (m.empty() || n < o.min_inliers || n < o.min_inlier_ratio * r.tracked) {
+    r.reason = "no consistent ground motion (" + std::to_string(n) + " of " + std::to_string(r.tracked) + " agree)";
+    r.loss = VoLoss::kNoConsensus;
+    return false;
+  }
+  Eigen::Matrix2d lin;
+  lin << m.at<double>(0, 0), m.at<double>(0, 1), m.at<double>(1, 0), m.at<double>(1, 1);
+  t_en = {m.at<double>(0, 2), m.at<double>(1, 2)};
+  r.rotation_residual_deg = std::atan2(lin(1, 0), lin(0, 0)) * 180.0 / std::numbers::pi;
+  r.scale_residual = std::sqrt(std::abs(lin.determinant()));
+  double res2 = 0, spread2 = 0;
+  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
+  for (size_t i = 0; i < a.size(); ++i)
+    if (inl[i]) centroid += Eigen::Vector2d(a[i].x, a[i].y);
+  centroid /= n;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!inl[i]) continue;
+    const Eigen::Vector2d ai(a[i].x, a[i].y), bi(b[i].x, b[i].y);
+    res2 += (lin * ai + t_en - bi).squaredNorm();
+    spread2 += (ai - centroid).squaredNorm();
+  }
+  r.residual_rms_m = std::sqrt(res2 / n);
+  if (std::abs(r.rotation_residual_deg) > o.max_rotation_deg || std::abs(r.scale_residual - 1) > o.max_scale_dev) {
+    r.reason = "ground motion inconsistent with the attitude/height (rotation " +
+               std::to_string(r.rotation_residual_deg) + " deg, scale " + std::to_string(r.scale_residual) + ")";
+    r.loss = VoLoss::kInconsistent;
+    return false;
+  }
+  const double sigma2 = res2 / std::max(1, 2 * n - 4);
+  const double lever = spread2 > 0 ? centroid.squaredNorm() / (spread2 / n) : 1.0;
+  const double var_fit = o.cov_inflation * sigma2 * (1.0 + lever) / n;
+  const double att = o.attitude_noise_rad * c.height_mean_m;
+  Eigen::Matrix2d cov_en = Eigen::Matrix2d::Identity() * (var_fit + 2 * att * att + std::pow(0.2 * c.gsd_proc_m, 2));
+  cov_en += std::pow(o.height_sigma_rel, 2) * t_en * t_en.transpose();
+  const Eigen::Vector2d across(-t_en.y(), t_en.x());
+  cov_en += c.heading_sigma_rad * c.heading_sigma_rad * across * across.transpose();
+  r.displacement_ne_m = {t_en.y(), t_en.x()};
+  r.cov_ne_m2 << cov_en(1, 1), cov_en(1, 0), cov_en(0, 1), cov_en(0, 0);
+  r.loss = VoLoss::kNone;
+  r.reason.clear();
+  r.valid = true;
+  return true;
+}
+
 }  // namespace
 
 VoResult VisualOdometry::process(const VoFrame& frame) {
@@ -118,6 +223,7 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
     r.valid = false;
     r.tracking_lost = true;
     r.reason = why;
+    r.loss = VoLoss::kBadInput;
     if (!keep_frame) {
       *s_ = State{};
       s_->seen_frames = true;
@@ -153,6 +259,22 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
     if (s_->have && s_->size == img.size() && !s_->corners.empty()) {
       const double dt = frame.t_s - s_->t_s;
       const GroundProjector prev(cam, s_->attitude, s_->height_m);
+      // Pixel pairs (previous, current; processing pixels) -> ground pairs (current, previous).
+      auto to_ground = [&](const std::vector<cv::Point2f>& q0, const std::vector<cv::Point2f>& q1,
+                           std::vector<cv::Point2f>& a, std::vector<cv::Point2f>& b) {
+        std::vector<cv::Point2f> q0o(q0.size()), q1o(q1.size());
+        for (size_t i = 0; i < q0.size(); ++i) q0o[i] = to_orig(q0[i]), q1o[i] = to_orig(q1[i]);
+        std::vector<Eigen::Vector2d> g0, g1;
+        std::vector<unsigned char> ok0, ok1;
+        prev.pixels_to_ground_en_m(q0o, g0, ok0);
+        proj.pixels_to_ground_en_m(q1o, g1, ok1);
+        a.clear(), b.clear();
+        for (size_t i = 0; i < q0.size(); ++i) {
+          if (!ok0[i] || !ok1[i]) continue;
+          a.emplace_back(float(g1[i].x()), float(g1[i].y()));
+          b.emplace_back(float(g0[i].x()), float(g0[i].y()));
+        }
+      };
       const std::vector<cv::Point2f>& p0 = s_->corners;
       std::vector<cv::Point2f> p0o(p0.size());
       for (size_t i = 0; i < p0.size(); ++i) p0o[i] = to_orig(p0[i]);
@@ -181,86 +303,48 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
       cv::calcOpticalFlowPyrLK(s_->pyramid, pyr, p0, p1, st, err, win, o_.lk_levels, crit, cv::OPTFLOW_USE_INITIAL_FLOW);
       std::vector<cv::Point2f> pb = p0;
       cv::calcOpticalFlowPyrLK(pyr, s_->pyramid, p1, pb, st_back, err, win, o_.lk_levels, crit, cv::OPTFLOW_USE_INITIAL_FLOW);
-      std::vector<cv::Point2f> q1o;
-      std::vector<size_t> idx;
+      std::vector<cv::Point2f> k0, k1;  // tracks that survived (processing pixels)
       for (size_t i = 0; i < p0.size(); ++i) {
         if (!st[i] || !st_back[i] || !ok1[i]) continue;
         if (cv::norm(pb[i] - p0[i]) > o_.fb_max_px) continue;
         if (p1[i].x < 0 || p1[i].y < 0 || p1[i].x > float(img.cols - 1) || p1[i].y > float(img.rows - 1)) continue;
-        q1o.push_back(to_orig(p1[i]));
-        idx.push_back(i);
+        k0.push_back(p0[i]);
+        k1.push_back(p1[i]);
       }
-      std::vector<Eigen::Vector2d> g2;
-      std::vector<unsigned char> ok2;
-      proj.pixels_to_ground_en_m(q1o, g2, ok2);
       std::vector<cv::Point2f> a, b;  // current ground -> previous ground (east, north metres)
-      for (size_t k = 0; k < idx.size(); ++k) {
-        if (!ok2[k]) continue;
-        a.emplace_back(float(g2[k].x()), float(g2[k].y()));
-        b.emplace_back(float(g1[idx[k]].x()), float(g1[idx[k]].y()));
-      }
-      r.tracked = int(a.size());
-      const double gsd_proc = proj.nadir_gsd_m() / scale;
-      if (r.tracked < o_.min_inliers) {
-        r.reason = "too few tracked corners (" + std::to_string(r.tracked) + ")";
-      } else {
-        std::vector<unsigned char> inl;
-        const cv::Mat m = cv::estimateAffinePartial2D(a, b, inl, cv::RANSAC, o_.ransac_px * gsd_proc, 2000, 0.995, 10);
-        int n = 0;
-        for (auto v : inl) n += v;
-        r.inliers = n;
-        if (m.empty() || n < o_.min_inliers || n < o_.min_inlier_ratio * r.tracked) {
-          r.reason = "no consistent ground motion (" + std::to_string(n) + " of " + std::to_string(r.tracked) + " agree)";
+      to_ground(k0, k1, a, b);
+      FitContext fc;
+      fc.gsd_proc_m = proj.nadir_gsd_m() / scale;
+      fc.height_mean_m = 0.5 * (frame.height_agl_m + s_->height_m);
+      fc.heading_sigma_rad = frame.heading_sigma_rad >= 0 ? frame.heading_sigma_rad : o_.heading_sigma_rad;
+      Eigen::Vector2d t_en;
+      motion_ok = fit_ground_motion(a, b, fc, o_, r, t_en);
+      if (!motion_ok && o_.reacquire_features > 0) {
+        // LK lost the pair: match features instead (no motion prior needed), same fit and gates.
+        VoResult alt = r;
+        match_features(s_->pyramid.front(), img, o_, k0, k1);
+        to_ground(k0, k1, a, b);
+        if (fit_ground_motion(a, b, fc, o_, alt, t_en)) {
+          alt.reacquired = true;
+          r = alt;
+          motion_ok = true;
         } else {
-          Eigen::Matrix2d lin;
-          lin << m.at<double>(0, 0), m.at<double>(0, 1), m.at<double>(1, 0), m.at<double>(1, 1);
-          const Eigen::Vector2d t_en(m.at<double>(0, 2), m.at<double>(1, 2));
-          r.rotation_residual_deg = std::atan2(lin(1, 0), lin(0, 0)) * 180.0 / std::numbers::pi;
-          r.scale_residual = std::sqrt(std::abs(lin.determinant()));
-          double res2 = 0, spread2 = 0;
-          Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
-          for (size_t i = 0; i < a.size(); ++i)
-            if (inl[i]) centroid += Eigen::Vector2d(a[i].x, a[i].y);
-          centroid /= n;
-          for (size_t i = 0; i < a.size(); ++i) {
-            if (!inl[i]) continue;
-            const Eigen::Vector2d ai(a[i].x, a[i].y), bi(b[i].x, b[i].y);
-            res2 += (lin * ai + t_en - bi).squaredNorm();
-            spread2 += (ai - centroid).squaredNorm();
-          }
-          r.residual_rms_m = std::sqrt(res2 / n);
-          if (std::abs(r.rotation_residual_deg) > o_.max_rotation_deg || std::abs(r.scale_residual - 1) > o_.max_scale_dev) {
-            r.reason = "ground motion inconsistent with the attitude/height (rotation " +
-                       std::to_string(r.rotation_residual_deg) + " deg, scale " + std::to_string(r.scale_residual) + ")";
-          } else {
-            // Aircraft displacement = where the current nadir point (ground origin) lies in the
-            // previous frame's ground coordinates.
-            const double sigma2 = res2 / std::max(1, 2 * n - 4);
-            const double lever = spread2 > 0 ? centroid.squaredNorm() / (spread2 / n) : 1.0;
-            const double var_fit = o_.cov_inflation * sigma2 * (1.0 + lever) / n;
-            const double h = 0.5 * (frame.height_agl_m + s_->height_m);
-            const double att = o_.attitude_noise_rad * h;
-            Eigen::Matrix2d cov_en = Eigen::Matrix2d::Identity() * (var_fit + 2 * att * att + std::pow(0.2 * gsd_proc, 2));
-            cov_en += std::pow(o_.height_sigma_rel, 2) * t_en * t_en.transpose();
-            const Eigen::Vector2d across(-t_en.y(), t_en.x());
-            const double heading_sigma = frame.heading_sigma_rad >= 0 ? frame.heading_sigma_rad : o_.heading_sigma_rad;
-            cov_en += heading_sigma * heading_sigma * across * across.transpose();
-            r.displacement_ne_m = {t_en.y(), t_en.x()};
-            r.cov_ne_m2 << cov_en(1, 1), cov_en(1, 0), cov_en(0, 1), cov_en(0, 0);
-            r.valid = true;
-            motion_ok = true;
-            s_->last_d_en = t_en;
-            s_->last_dt = dt;
-          }
+          r.reason += "; re-acquisition: " + alt.reason;
         }
+      }
+      if (motion_ok) {
+        s_->last_d_en = t_en;
+        s_->last_dt = dt;
       }
       r.tracking_lost = !r.valid;
     } else if (!s_->have) {
       r.reason = s_->seen_frames ? "re-initialising after a bad frame" : "first frame";
+      r.loss = s_->seen_frames ? VoLoss::kBadInput : VoLoss::kFirstFrame;
       r.tracking_lost = s_->seen_frames;
     } else {
       r.tracking_lost = true;
       r.reason = s_->corners.empty() ? "previous frame had no usable corners" : "frame size changed";
+      r.loss = s_->corners.empty() ? VoLoss::kNoTexture : VoLoss::kBadInput;
     }
     s_->have_motion = motion_ok;
 

@@ -1,6 +1,8 @@
 // Nadir visual odometry: frame-to-frame horizontal displacement of the aircraft over flat ground,
 // from bucketed corners tracked with pyramidal Lucas-Kanade (forward-backward checked), de-rotated
 // with the autopilot attitude, scaled by the height above ground, fitted robustly on the ground plane.
+// Where LK cannot follow (motion beyond its capture range, a sharp turn between low-rate frames) the
+// same pair is re-acquired by matching ORB features, which need no motion prior.
 #pragma once
 
 #include <string>
@@ -41,7 +43,23 @@ struct VoOptions {
   double heading_sigma_rad = 0.035;
   double height_sigma_rel = 0.03;
   double cov_inflation = 2.0;       // residual term: tracks are not independent
+  // Re-acquisition by feature matching when LK finds no consistent motion (0 features: off). ORB
+  // (rotation invariant, binary), Lowe's ratio test; the same ground fit and gates follow.
+  int reacquire_features = 1500;
+  double reacquire_ratio = 0.8;
 };
+
+// Why a frame gave no displacement (kNone: it did).
+enum class VoLoss {
+  kNone,
+  kFirstFrame,      // nothing to compare with yet (not a loss)
+  kBadInput,        // unusable image, camera, attitude, height or time
+  kNoTexture,       // the previous frame had no usable corners
+  kFewTracks,       // LK (and re-acquisition) followed too few points
+  kNoConsensus,     // tracks disagree: no one ground motion explains enough of them
+  kInconsistent,    // one motion, but its rotation/scale contradict the attitude/height
+};
+const char* to_string(VoLoss loss);
 
 struct VoFrame {
   double t_s = 0.0;
@@ -58,6 +76,8 @@ struct VoResult {
   bool valid = false;             // displacement usable
   bool tracking_lost = false;     // no usable motion this frame (first frame is not "lost")
   std::string reason;             // why not valid
+  VoLoss loss = VoLoss::kNone;    // the same, as a category
+  bool reacquired = false;        // the displacement came from feature matching, not LK
   Eigen::Vector2d displacement_ne_m = Eigen::Vector2d::Zero();  // aircraft, (north, east) over [t0, t1]
   Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity() * 1e6;
   int corners = 0;                // detected in the previous frame
