@@ -10,6 +10,7 @@
 
 #include "dataset/dataset.hpp"
 #include "maps/tiled_map.hpp"
+#include "pipeline/nav_pipeline.hpp"
 #include "replay/replay.hpp"
 #include "score/score.hpp"
 #include "sim/simulator.hpp"
@@ -60,6 +61,13 @@ TEST(PipelineFlight, ReanchorsAfterEveryBlankSpanAndStaysWithin20m) {
   EXPECT_GE(f.searches, 2);             // both cloud spans started a search...
   EXPECT_EQ(f.reanchored, f.searches);  // ...and every search ended in a fix
   EXPECT_GE(s.calib_2x, 0.85);          // the reported accuracy is not wildly optimistic
+  // Cheap failure: keyframes into cloud fail without matching, and the matcher's work stays inside
+  // its budget (burst + rate x flight time) while it searches.
+  std::printf("[pipeline] cheap failure: %ld keyframes rejected for lack of texture, %ld put off by the budget, "
+              "%ld searches capped\n", f.texture_rejected, f.budget_deferred, f.budget_capped);
+  EXPECT_GT(f.texture_rejected, 5);
+  const pipeline::PipelineConfig defaults;
+  EXPECT_LE(f.matches_tried, defaults.match_budget.burst + defaults.match_budget.requests_per_s * cfg.duration_s);
   fs::remove_all(dir);
 }
 

@@ -1,5 +1,6 @@
 // Keyframe policy, the asynchronous match worker (never blocks, bounded, results stamped with the
-// frame time) and the re-localization search logic (ranked regions, widening, operator hint, events).
+// frame time), the match budget (cheap failure) and the re-localization search logic (ranked regions,
+// widening, operator hint, events, capped plans).
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -8,6 +9,7 @@
 #include <thread>
 
 #include "vision/keyframe_policy.hpp"
+#include "vision/match_budget.hpp"
 #include "vision/match_worker.hpp"
 #include "vision/relocalization.hpp"
 #include "vision_test_support.hpp"
@@ -262,4 +264,66 @@ TEST(Relocalizer, SkipsRegionsWithoutImagery) {
     for (const auto& reg : p.regions) EXPECT_GT(reg.center.lat_deg, 10.0);
     for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, k);
   }
+}
+
+TEST(MatchBudget, BurstThenSustainedRate) {
+  MatchBudget b({2.4, 9.0});
+  EXPECT_EQ(b.available(0.0), 9);  // starts full
+  b.spend(9);
+  EXPECT_EQ(b.available(0.0), 0);
+  EXPECT_EQ(b.available(1.0), 2);  // 2.4 per second of flight
+  b.spend(2);
+  EXPECT_EQ(b.available(1.0), 0);  // time did not advance: nothing refilled
+  EXPECT_EQ(b.available(0.5), 0);  // nor going back
+  EXPECT_EQ(b.available(std::nan("")), 0);
+  EXPECT_EQ(b.available(100.0), 9);  // never more than the burst
+  // Matching every frame at 3 fps with three regions a keyframe, for 60 s: bounded by the rate.
+  int spent = 0;
+  for (int i = 0; i < 180; ++i) {
+    const int n = std::min(3, b.available(100.0 + i / 3.0));
+    b.spend(n);
+    spent += n;
+  }
+  EXPECT_LE(spent, 9 + int(2.4 * 60.0) + 1);
+  EXPECT_GE(spent, int(2.4 * 60.0) - 1);
+  // Rate 0: unbounded.
+  MatchBudget off({0.0, 0.0});
+  off.spend(1000);
+  EXPECT_GT(off.available(0.0), 1000);
+}
+
+// A capped plan keeps the candidates it could not try next in line: the search covers the same
+// regions in the same order, only more slowly.
+TEST(Relocalizer, CappedPlansDoNotSkipCandidates) {
+  const geo::LatLon dr{47.0, 8.0};
+  const Eigen::Matrix2d cov = Eigen::Matrix2d::Identity() * 400.0;
+  auto start_search = [&](Relocalizer& r) {
+    for (int k = 0; k < 2; ++k) r.on_result(r.plan_keyframe(1.0 + k, dr, cov).id, false, 1.0 + k);
+    ASSERT_TRUE(r.searching());
+  };
+  auto offsets = [&](int cap, int keyframes) {
+    Relocalizer r;
+    start_search(r);
+    std::vector<double> out;
+    for (int k = 0; k < keyframes; ++k) {
+      const KeyframePlan p = r.plan_keyframe(3.0 + k, dr, cov, cap);
+      EXPECT_LE(int(p.regions.size()), cap);
+      EXPECT_FALSE(p.regions.empty());
+      EXPECT_NEAR(p.regions[0].offset_m, 0.0, 1e-6);  // the dead-reckoned position first, always
+      for (std::size_t i = 1; i < p.regions.size(); ++i) out.push_back(p.regions[i].offset_m);
+      for (std::size_t i = 0; i < p.regions.size(); ++i) r.on_result(p.id, false, 3.0 + k);
+    }
+    return out;
+  };
+  const std::vector<double> full = offsets(3, 6);  // 12 candidates beyond the centre
+  const std::vector<double> capped = offsets(2, 12);
+  ASSERT_EQ(full.size(), 12u);
+  ASSERT_EQ(capped.size(), 12u);
+  for (std::size_t i = 0; i < full.size(); ++i) EXPECT_NEAR(capped[i], full[i], 1e-9) << i;
+  // A cap of 0 plans nothing (and counts as a failed keyframe).
+  Relocalizer r;
+  start_search(r);
+  const int before = r.consecutive_failures();
+  EXPECT_TRUE(r.plan_keyframe(10.0, dr, cov, 0).regions.empty());
+  EXPECT_EQ(r.consecutive_failures(), before + 1);
 }

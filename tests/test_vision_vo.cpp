@@ -12,6 +12,7 @@
 
 #include "geo/geo.hpp"
 #include "maps/geo_raster.hpp"
+#include "sim/sensor.hpp"
 #include "vision/camera_geometry.hpp"
 #include "vision/synthetic_view.hpp"
 #include "vision/visual_odometry.hpp"
@@ -292,4 +293,27 @@ TEST(VisualOdometry, ReacquiresMotionBeyondLkWithFeatures) {
     EXPECT_TRUE(r.valid) << r.reason;
     EXPECT_FALSE(r.reacquired);
   }
+}
+
+// The texture VO sees (grid cells with a corner above its absolute floor) tells a view into cloud
+// from ground: the pipeline's early rejection of hopeless match windows rests on it.
+TEST(VisualOdometry, CellCoverageTellsCloudFromGround) {
+  const auto cam = vo_camera();
+  const sim::SensorModel sensor(sim::SensorParams{}, cv::Size(cam.width_px, cam.height_px), 60.0, 7);
+  VisualOdometry vo(cam);
+  const geo::EulerRad att{0, 0, 0.3};
+  const double h_m = 400.0;
+  double ground_min = 1.0, cloud_max = 0.0;
+  for (int i = 0; i < 6; ++i) {
+    const geo::LatLon p = geo::destination(ftan().bounds().center(), 0.0, 300.0 * i - 800.0);
+    cv::Mat radiance;
+    render_view(ftan(), cam, {p, att, h_m}).convertTo(radiance, CV_32FC3);
+    const cv::Mat ground = sensor.expose(radiance, 1.0 * i, {0.0, 0.0}, i);
+    ground_min = std::min(ground_min, vo.process({2.0 * i, ground, att, h_m}).cell_coverage);
+    const cv::Mat cloud = sensor.expose(sensor.cloud_radiance(i), 1.0 * i + 0.5, {0.0, 0.0}, i);
+    cloud_max = std::max(cloud_max, vo.process({2.0 * i + 1, cloud, att, h_m}).cell_coverage);
+  }
+  std::printf("[vision] VO cell coverage: ground min %.2f, cloud max %.2f\n", ground_min, cloud_max);
+  EXPECT_GT(ground_min, 0.6);
+  EXPECT_LT(cloud_max, 0.1);
 }

@@ -23,6 +23,7 @@ NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapS
       vo_(config_.camera, config_.vo),
       matcher_(config_.matcher),
       keyframes_(config_.keyframes),
+      budget_(config_.match_budget),
       reloc_(config_.reloc, map_.get()) {
   if (config_.async_matching && map_) worker_ = std::make_unique<vision::MatchWorker>(matcher_, *map_, config_.match_queue);
 }
@@ -99,6 +100,7 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
   filter_.on_camera_frame(frame.t_s);
 
   bool vo_lost = true;
+  double cell_coverage = 1.0;  // unknown without VO: the matcher decides
   if (attitude_ && altitude_) {
     vision::VoFrame vf;
     vf.t_s = frame.t_s;
@@ -111,6 +113,7 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
     stats_.vo_ms_total += vo.ms;
     stats_.vo_ms_max = std::max(stats_.vo_ms_max, vo.ms);
     vo_lost = vo.tracking_lost;
+    if (vo.loss != vision::VoLoss::kBadInput) cell_coverage = vo.cell_coverage;
     if (vo.tracking_lost) ++stats_.vo_lost;
     if (vo.valid) {
       ++stats_.vo_valid;
@@ -120,7 +123,7 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
     }
     reloc_.on_vo(frame.t_s, vo.tracking_lost);
   }
-  if (map_) maybe_match(frame, vo_lost);
+  if (map_) maybe_match(frame, vo_lost, cell_coverage);
 }
 
 void NavPipeline::set_thermal(vision::ThermalLevel level) {
@@ -128,7 +131,7 @@ void NavPipeline::set_thermal(vision::ThermalLevel level) {
   filter_.set_matching_throttled(level == vision::ThermalLevel::kCritical);
 }
 
-void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost) {
+void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cell_coverage) {
   if (!attitude_ || !altitude_) return;
   const auto drift = filter_.drift();
   vision::KeyframeInputs in;
@@ -142,11 +145,29 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost) {
     if (thermal_ == vision::ThermalLevel::kCritical) ++stats_.thermal_skipped;
     return;
   }
-  ++stats_.keyframes;
-
   const auto prediction = filter_.estimate_at(frame.t_s);
   const Eigen::Matrix2d cov_ne = filter_.filter().p_ne_cov();
-  const auto plan = reloc_.plan_keyframe(frame.t_s, {prediction.position.lat_deg, prediction.position.lon_deg}, cov_ne);
+  const geo::LatLon predicted{prediction.position.lat_deg, prediction.position.lon_deg};
+  if (cell_coverage < config_.min_match_cell_coverage) {
+    // Nothing a match could hold on to (cloud, water): a failed keyframe for the search, at no
+    // matching cost.
+    ++stats_.keyframes;
+    ++stats_.texture_rejected;
+    reloc_.plan_keyframe(frame.t_s, predicted, cov_ne, 0);
+    return;
+  }
+  // Cheap failure: the matcher's work is bounded; a spent budget puts the keyframe off to a later
+  // frame (the policy lets the next frame try again) and caps a search keyframe's regions.
+  const int allowed = budget_.available(frame.t_s);
+  if (allowed < 1) {
+    keyframes_.cancel_last();
+    ++stats_.budget_deferred;
+    return;
+  }
+  ++stats_.keyframes;
+  const auto plan = reloc_.plan_keyframe(frame.t_s, predicted, cov_ne, allowed);
+  if (plan.searching && allowed < config_.reloc.regions_per_keyframe) ++stats_.budget_capped;
+  budget_.spend(int(plan.regions.size()));
   const double heading_off = config_.correct_heading ? heading_offset_rad() : 0.0;
   const geo::EulerRad attitude = corrected_attitude();
   for (const auto& region : plan.regions) {

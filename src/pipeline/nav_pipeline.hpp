@@ -20,6 +20,7 @@
 #include "pipeline/navigator.hpp"
 #include "vision/cpu_matcher.hpp"
 #include "vision/keyframe_policy.hpp"
+#include "vision/match_budget.hpp"
 #include "vision/match_worker.hpp"
 #include "vision/relocalization.hpp"
 #include "vision/visual_odometry.hpp"
@@ -58,6 +59,12 @@ struct PipelineConfig {
   vision::CpuMatcherOptions matcher;
   vision::KeyframePolicyOptions keyframes;
   vision::RelocOptions reloc;
+  vision::MatchBudgetOptions match_budget;
+  // Early rejection: a keyframe whose frame has corners in fewer than this fraction of VO's grid
+  // cells (cloud, water, snow: VO's absolute corner floor) is a failed keyframe without running the
+  // matcher. Views into the simulator's cloud measure 0.00, rendered ground 0.98
+  // (VisualOdometry.CellCoverageTellsCloudFromGround); 0.2 is a judgment value between them.
+  double min_match_cell_coverage = 0.2;
   WeakVoteOptions vote;
   // The autopilot heading bias, a filter state observed by the true heading of fused fixes (the yaw
   // the request carried plus the rotation the matcher found), is removed from the yaw given to VO
@@ -78,7 +85,10 @@ struct PipelineConfig {
 struct PipelineStats {
   long frames = 0;
   long vo_valid = 0, vo_lost = 0;
-  long vo_reacquired = 0;  // of vo_valid: found by feature matching after LK lost the pair
+  long vo_reacquired = 0;
+  long budget_deferred = 0;  // keyframes put off because the match budget was spent (cheap failure)
+  long budget_capped = 0;    // search keyframes given fewer regions than planned for the same reason
+  long texture_rejected = 0; // keyframes failed without matching: the frame had too little texture  // of vo_valid: found by feature matching after LK lost the pair
   long vo_fused = 0, vo_rejected = 0;
   long keyframes = 0, matches_tried = 0, matches_ok = 0;
   long fixes_fused = 0, fixes_rejected = 0;
@@ -194,7 +204,7 @@ class NavPipeline final : public Navigator {
   void deliver_due_fixes(double t_s);
   std::size_t record_attempt(const RequestMeta& m, const vision::SatelliteFix& fix);
   void handle_result(const RequestMeta& m, std::size_t attempt, vision::SatelliteFix fix, double t_s);
-  void maybe_match(const CameraFrame& frame, bool vo_lost);
+  void maybe_match(const CameraFrame& frame, bool vo_lost, double cell_coverage);
   // The autopilot attitude with the estimated heading offset removed.
   geo::EulerRad corrected_attitude() const;
   // Height above ground over `where` (latest altitude minus the terrain there).
@@ -207,6 +217,7 @@ class NavPipeline final : public Navigator {
   vision::VisualOdometry vo_;
   vision::CpuSatelliteMatcher matcher_;
   vision::KeyframePolicy keyframes_;
+  vision::MatchBudget budget_;
   vision::ThermalLevel thermal_ = vision::ThermalLevel::kNormal;
   vision::Relocalizer reloc_;
   std::optional<estimation::AttitudeInput> attitude_;

@@ -78,6 +78,9 @@ FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dat
   FixSummary s;
   s.matches_tried = static_cast<int>(p.stats().matches_tried);
   s.relocalization_requests = static_cast<int>(p.stats().relocalization_requests);
+  s.budget_deferred = p.stats().budget_deferred;
+  s.budget_capped = p.stats().budget_capped;
+  s.texture_rejected = p.stats().texture_rejected;
   std::ofstream out(csv);
   out << "t_s,lat_deg,lon_deg,sigma_m,fused,error_m\n";
   std::vector<double> errors;

@@ -61,6 +61,8 @@ struct FixSummary {
   int relocalization_requests = 0;
   int searches = 0, reanchored = 0;            // re-localization searches, and those that ended in a fix
   double reanchor_median_s = 0.0, reanchor_max_s = 0.0;  // search start -> re-anchoring fix delivered
+  long budget_deferred = 0, budget_capped = 0;  // keyframes put off / searches capped by the match budget
+  long texture_rejected = 0;  // keyframes failed without matching (too little texture in the frame)
   std::optional<BaselineComparison> baseline;
 };
 

@@ -4,7 +4,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc calib3d features2d video 
 find_package(Threads REQUIRED)
 add_library(orthonav_vision camera_geometry.cpp structure.cpp cpu_matcher.cpp naive_matcher.cpp
   learned_matcher.cpp synthetic_view.cpp visual_odometry.cpp keyframe_policy.cpp match_worker.cpp
-  relocalization.cpp)
+  relocalization.cpp match_budget.cpp)
 target_include_directories(orthonav_vision PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(orthonav_vision PUBLIC orthonav_maps orthonav_geo ${OpenCV_LIBS}
   Threads::Threads PRIVATE orthonav_warnings)

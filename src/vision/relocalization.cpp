@@ -102,11 +102,13 @@ void Relocalizer::build_hint_grid() {
   ring_radius_m_ = half;
 }
 
-KeyframePlan Relocalizer::plan_keyframe(double t_s, const geo::LatLon& dr, const Eigen::Matrix2d& dr_cov) {
+KeyframePlan Relocalizer::plan_keyframe(double t_s, const geo::LatLon& dr, const Eigen::Matrix2d& dr_cov,
+                                        int max_regions) {
+  const int wanted = max_regions < 0 ? o_.regions_per_keyframe : std::min(max_regions, o_.regions_per_keyframe);
   KeyframePlan plan;
   plan.id = next_id_++;
   plan.searching = searching_;
-  if (!geo::is_valid(dr)) {
+  if (!geo::is_valid(dr) || wanted <= 0) {  // nothing to try: a failed keyframe
     keyframe_done(false, t_s);
     return plan;
   }
@@ -126,7 +128,7 @@ KeyframePlan Relocalizer::plan_keyframe(double t_s, const geo::LatLon& dr, const
   // plan: each keyframe brings new ground, so a region that failed under a cloud may match now.
   if (!coverage_ || coverage_->has_imagery_at(base))
     plan.regions.push_back({base, std::max(o_.region_radius_m, std::min(three_sigma(dr_cov), first_ring)), 0.0});
-  for (int guard = 0; guard < 64 && int(plan.regions.size()) < o_.regions_per_keyframe; ++guard) {
+  for (int guard = 0; guard < 64 && int(plan.regions.size()) < wanted; ++guard) {
     if (cursor_ >= candidates_ne_m_.size()) {
       if (hint_ && pass_ == Pass::kNone) {
         build_hint_grid();

@@ -60,8 +60,11 @@ class Relocalizer {
   // An operator's position hint; dr_at_hint = the dead-reckoned position at t_s, so the hint can be
   // carried along with the aircraft's motion until it is used.
   void on_operator_hint(double t_s, const geo::LatLon& hint, const geo::LatLon& dr_at_hint);
-  // Regions to try for the keyframe at t_s, given the dead-reckoned position and its covariance.
-  KeyframePlan plan_keyframe(double t_s, const geo::LatLon& dr_position, const Eigen::Matrix2d& dr_cov_ne_m2);
+  // Regions to try for the keyframe at t_s, given the dead-reckoned position and its covariance;
+  // at most max_regions (< 0: regions_per_keyframe) — the candidates not planned stay next in line;
+  // 0 plans nothing and counts as a failed keyframe (a frame known to be hopeless).
+  KeyframePlan plan_keyframe(double t_s, const geo::LatLon& dr_position, const Eigen::Matrix2d& dr_cov_ne_m2,
+                             int max_regions = -1);
   // One region's outcome (a dropped or failed match counts as no fix). A keyframe fails when all
   // its regions failed; any fix re-anchors.
   void on_result(std::uint64_t keyframe_id, bool fix_ok, double t_s);
