@@ -3,7 +3,8 @@
 # bound, the registration sigma and the satellite floor were tuned on: in-sample) and a HELD-OUT set
 # (other year pairs, other routes and camera/map pairings, other seeds; never tuned on), each flight
 # over several seeds with the simulated world on — SRTM terrain where it exists (the estimator gets the
-# same DEM), the map misregistered (3 m RMS field + 2 m offset), sensors the filter does not know.
+# same DEM), the map misregistered (3 m RMS field + 2 m offset), sensors the filter does not know,
+# geometric change in the camera's world (parcels moved, buildings, trees, floods; GEOMETRIC_CHANGE, default 1).
 # Prints two tables, per flight the median and the worst over the seeds.
 #
 #   scripts/eval_flights.sh [OUT_DIR] [dev|heldout ...]   (default OUT_DIR: build/eval-flights, both sets)
@@ -22,7 +23,7 @@ NAIP_OPTS="--route $ROOT/scripts/flights/naip_route.csv --altitude-m 800 --speed
 if [ -n "${WORLD_OFF:-}" ]; then
   WORLD="" ; FTAN_TERRAIN="" ; LANDQ_TERRAIN=""
 else
-  WORLD="--misregistration-m 3 --map-offset-m 2 --unknown-sensors"
+  WORLD="--misregistration-m 3 --map-offset-m 2 --unknown-sensors --geometric-change ${GEOMETRIC_CHANGE:-1}"
   FTAN_TERRAIN="--terrain $FTAN_DEM --estimator-dem $FTAN_DEM"
   LANDQ_TERRAIN="--terrain $LANDQ_DEM --estimator-dem $LANDQ_DEM"
 fi

@@ -96,6 +96,10 @@ void add_sim_options(CLI::App* cmd, sim::SimConfig& cfg, std::vector<std::string
   cmd->add_option("--blank", blanks, "cloud-covered span START:END seconds (repeatable)");
   cmd->add_option("--season", cfg.season_strength, "seasonal/temporal change of the camera's view, 0..1")
       ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--geometric-change", cfg.geometric_change,
+                  "content change in the camera's world: parcels moved, buildings built/demolished, trees "
+                  "grown/cut, floods (0 none, 1 a few years, up to 3)")
+      ->check(CLI::Range(0.0, 3.0));
   cmd->add_option("--wind-mps", cfg.wind_speed_mps, "wind speed")->check(CLI::Range(0.0, 25.0));
   cmd->add_option("--wind-from-deg", cfg.wind_from_deg, "direction the wind blows from");
   cmd->add_option("--ground-elevation-m", cfg.ground_elevation_m, "flat terrain height");

@@ -21,6 +21,7 @@
 #include "sim/renderer.hpp"
 #include "sim/terrain.hpp"
 #include "sim/route.hpp"
+#include "sim/geometric_change.hpp"
 #include "sim/sensor.hpp"
 #include "sim/trajectory.hpp"
 #include "sim/unknown_sensors.hpp"
@@ -45,6 +46,7 @@ void validate(const SimConfig& c) {
   }
   if (!std::isfinite(c.ground_elevation_m) || std::abs(c.ground_elevation_m) > 9000.0) bad("--ground-elevation must be a height in metres");
   if (!(c.season_strength >= 0.0 && c.season_strength <= 1.5)) bad("--season must be between 0 and 1.5");
+  if (!(c.geometric_change >= 0.0 && c.geometric_change <= 3.0)) bad("--geometric-change must be between 0 and 3");
   if (c.image_width_px < 64 || c.image_height_px < 64 || c.image_width_px > 8192 || c.image_height_px > 8192) {
     bad("image size must be between 64 and 8192 pixels per side");
   }
@@ -114,6 +116,14 @@ SimSummary simulate(const SimConfig& c) {
   if (!c.render_from_path.empty() && c.render_from_path != c.map_path) {
     // Only its coverage matters here.
     map_raster = open_raster(c.map_path, "--map", std::max(2.0, 4.0 * camera_gsd_min_m));
+  }
+  GeometricChangeReport change;
+  if (c.geometric_change > 0.0) {
+    GeometricChangeParams gp;
+    gp.strength = c.geometric_change;
+    gp.seed = derive_seed(c.seed, "geometric-change");
+    gp.gsd_m = render.native_gsd_m();
+    render = render.with_image(apply_geometric_change(render.image(), render.valid_mask(), gp, &change));
   }
   if (c.season_strength > 0.0) {
     SeasonParams sp;
@@ -347,6 +357,12 @@ SimSummary simulate(const SimConfig& c) {
     notes << "; map misregistered against the world: a match lands (" << fmt(misreg.offset_ne_m.x(), 2) << ", "
           << fmt(misreg.offset_ne_m.y(), 2) << ") m N/E of the truth plus a smooth field of RMS "
           << fmt(c.misregistration_rms_m, 1) << " m per axis";
+  }
+  if (c.geometric_change > 0.0) {
+    notes << "; geometric change " << fmt(c.geometric_change, 2) << ": " << change.moved.size() << " parcels moved, "
+          << change.buildings_added << " buildings added, " << change.buildings_removed << " removed, "
+          << change.trees_added << " trees grown, " << change.trees_cut << " cut, " << change.floods << " floods ("
+          << fmt(100.0 * change.changed_fraction, 1) << " % of the imagery)";
   }
   if (!c.estimator_dem_path.empty()) notes << "; the estimator is given the DEM " << c.estimator_dem_path;
   if (c.unknown_sensors) notes << "; unknown sensors: " << unknown.describe();

@@ -31,6 +31,9 @@ struct SimConfig {
   double wind_speed_mps = 5.0, wind_from_deg = 250.0;
   double ground_elevation_m = 0.0;  // flat terrain height (ellipsoid); flight alt = this + altitude_agl_m
   double season_strength = 1.0;     // 0 = camera sees the map's pixels (photometric noise only), 1 = strong seasonal/temporal change
+  // Content moved, built, demolished, grown, cut or flooded in the camera's world (sim/geometric_change.hpp):
+  // 0 = none, 1 = a few years of farmland/suburb change, up to 3.
+  double geometric_change = 0.0;
   // The autopilot's heading error (its yaw minus true yaw) at start; empty: drawn (2 deg sigma).
   std::optional<double> ahrs_yaw_bias_deg;
   // The world the camera sees (issue #11). terrain_dem_path: the ground follows this DEM (e.g. the
