@@ -8,7 +8,8 @@
 #
 # SEASON=S sets the simulated seasonal change (default 1: as strong as a different year and season;
 # the NAIP pairs already differ by years). SEED=N flies every flight with seed N instead of its own
-# (more seeds of the same flights, for before/after comparisons). COMPARE_NAIVE=1 also runs the naive SIFT baseline on every keyframe (slower).
+# (more seeds of the same flights, for before/after comparisons). SIM_OPTS="..." adds simulate options to
+# every flight (e.g. SIM_OPTS="--geometric-change 1"). COMPARE_NAIVE=1 also runs the naive SIFT baseline on every keyframe (slower).
 # Needs ../shared/data beside the repository. Prints one summary line per flight and writes
 # OUT_DIR/summary.md; each flight's dataset and report stay under OUT_DIR/<flight>/.
 set -euo pipefail
@@ -41,6 +42,7 @@ rm -f "$SUMMARY"
 for spec in "${FLIGHTS[@]}"; do
   IFS='|' read -r name map camera opts <<< "$spec"
   [ -z "${SEED:-}" ] || opts=$(sed "s/--seed [0-9]*/--seed $SEED/" <<< "$opts")
+  opts="$opts ${SIM_OPTS:-}"
   if [ $# -gt 0 ] && ! wanted "$name" "$@"; then continue; fi
   dir=$OUT/$name
   rm -rf "$dir"
