@@ -13,6 +13,10 @@
 #include <thread>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <cstdio>
 
 #include "camera/capture.hpp"
 #include "camera/frame_source.hpp"
@@ -273,6 +277,32 @@ TEST(CameraSources, RenderedFromTheSimulatorPoseOnlyWhileThePoseIsFresh) {
   EXPECT_NEAR(f.t_s, mono(), 0.5);
   pose_t.store(mono() - 5.0);  // the simulator went quiet: no pose, no frame
   for (int i = 0; i < 3; ++i) EXPECT_EQ(src->read(f, 200).status, ReadStatus::kTimeout);
+
+  // The world unlike the map: the same pose seen in a world where the map is misregistered by a 30 m
+  // offset shows the ground shifted by 30 m (62 px at 400 m above ground); geometric change alters it.
+  auto frame_of = [&](const std::string& options) {
+    auto s = make_frame_source(std::string("render:") + ORTHONAV_SOURCE_DIR + "/data/swissimage_ftan/ftan_0p41m.tif" + options, o);
+    EXPECT_EQ(s->open(), "");
+    CapturedFrame out;
+    for (int i = 0; i < 20; ++i) {
+      pose_t.store(mono());
+      if (s->read(out, 200).status == ReadStatus::kFrame) break;
+    }
+    cv::Mat grey;
+    cv::cvtColor(out.image, grey, cv::COLOR_BGR2GRAY);
+    grey.convertTo(grey, CV_32F);
+    return grey;
+  };
+  const cv::Mat plain = frame_of(""), offset = frame_of(",offset=30,seed=3"), changed = frame_of(",change=3,seed=3");
+  ASSERT_FALSE(plain.empty() || offset.empty() || changed.empty());
+  const cv::Point2d shift = cv::phaseCorrelate(plain, offset);
+  const double gsd_m = 400.0 / o.config.model.fx_px;
+  std::printf("[camera] render offset=30: image shift %.1f px = %.1f m; change=3: mean |diff| %.1f grey levels\n",
+              std::hypot(shift.x, shift.y), std::hypot(shift.x, shift.y) * gsd_m, cv::mean(cv::abs(changed - plain))[0]);
+  EXPECT_NEAR(std::hypot(shift.x, shift.y) * gsd_m, 30.0, 2.0);
+  EXPECT_GT(cv::mean(cv::abs(changed - plain))[0], cv::mean(cv::abs(frame_of("") - plain))[0] + 1.0);
+  EXPECT_THROW(make_frame_source("render:x.tif,change=5", o), std::invalid_argument);
+  EXPECT_THROW(make_frame_source("render:x.tif,misreg=-1", o), std::invalid_argument);
 }
 
 // A camera that stays open but delivers nothing (a stalled driver) is closed and opened again.

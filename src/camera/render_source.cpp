@@ -17,6 +17,8 @@
 #include "geo/attitude.hpp"
 #include "maps/geo_raster.hpp"
 #include "sim/appearance.hpp"
+#include "sim/geometric_change.hpp"
+#include "sim/terrain.hpp"
 #include "sim/camera.hpp"
 #include "sim/random.hpp"
 #include "sim/renderer.hpp"
@@ -28,13 +30,21 @@ namespace {
 
 constexpr double kMaxPoseAgeS = 0.5;
 
+// How the rendered world differs from the map (docs/vision.md, the simulated world).
+struct WorldOptions {
+  double season = 0.0;            // seasonal/photometric change 0..1.5
+  double geometric_change = 0.0;  // content change 0..3
+  double misregistration_m = 0.0; // the map's smooth misregistration against the world, RMS per axis
+  double map_offset_m = 0.0;      // and its global offset
+};
+
 class RenderSource final : public FrameSource {
  public:
   // The imagery is loaded (and seasonally changed) by the first open(), on the capture thread:
   // seconds for a large raster, which must not hold up the service's start (a real camera, too,
   // comes up after the service). A missing file still fails here. Throws std::runtime_error.
-  RenderSource(std::string path, double season, std::uint64_t seed, const SourceOptions& o)
-      : path_(std::move(path)), season_(season), seed_(seed), o_(o) {
+  RenderSource(std::string path, WorldOptions world, std::uint64_t seed, const SourceOptions& o)
+      : path_(std::move(path)), world_(world), seed_(seed), o_(o) {
     if (!std::filesystem::exists(path_)) throw std::runtime_error("camera render: imagery '" + path_ + "' does not exist");
   }
   std::string describe() const override { return "render " + path_; }
@@ -44,9 +54,16 @@ class RenderSource final : public FrameSource {
     if (!raster_) {
       try {
         maps::GeoRaster r = maps::GeoRaster::open(path_);
-        if (season_ > 0.0) {
+        if (world_.geometric_change > 0.0) {
+          sim::GeometricChangeParams gp;
+          gp.strength = world_.geometric_change;
+          gp.seed = sim::derive_seed(seed_, "geometric-change");
+          gp.gsd_m = r.native_gsd_m();
+          r = r.with_image(sim::apply_geometric_change(r.image(), r.valid_mask(), gp));
+        }
+        if (world_.season > 0.0) {
           sim::SeasonParams sp;
-          sp.strength = season_;
+          sp.strength = world_.season;
           sp.seed = sim::derive_seed(seed_, "season");
           sp.gsd_m = r.native_gsd_m();
           r = r.with_image(sim::apply_season(r.image(), r.valid_mask(), sp));
@@ -82,7 +99,10 @@ class RenderSource final : public FrameSource {
     if (pose->has_velocity) p += dt * Eigen::Vector3d(pose->v_ned_mps[0], pose->v_ned_mps[1], pose->v_ned_mps[2]);
     const Eigen::Quaterniond q = geo::quat_from_euler({pose->roll_rad, pose->pitch_rad, pose->yaw_rad});
     const auto& cam = o_.config.model;
-    if (!renderer_) renderer_.emplace(*raster_, *frame_, cam, 0.0, 16);
+    if (!renderer_) {
+      renderer_.emplace(*raster_, *frame_, cam, sim::Terrain::flat(0.0),
+                        sim::Misregistration::draw(world_.misregistration_m, 600.0, world_.map_offset_m, seed_), 16);
+    }
     timespec c0{};
     ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
     cv::Mat radiance;
@@ -106,7 +126,7 @@ class RenderSource final : public FrameSource {
     return *t_first_;
   }
   std::string path_;
-  double season_;
+  WorldOptions world_;
   std::uint64_t seed_;
   SourceOptions o_;
   std::optional<maps::GeoRaster> raster_;
@@ -125,20 +145,29 @@ std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const So
   std::stringstream ss(arg);
   std::string path, part;
   std::getline(ss, path, ',');
-  double season = 0.0;
+  WorldOptions world;
   std::uint64_t seed = 1;
+  const std::string usage = "expected render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,seed=N]";
   while (std::getline(ss, part, ',')) {
     try {
-      if (part.starts_with("season=")) season = std::stod(part.substr(7));
+      if (part.starts_with("season=")) world.season = std::stod(part.substr(7));
+      else if (part.starts_with("change=")) world.geometric_change = std::stod(part.substr(7));
+      else if (part.starts_with("misreg=")) world.misregistration_m = std::stod(part.substr(7));
+      else if (part.starts_with("offset=")) world.map_offset_m = std::stod(part.substr(7));
       else if (part.starts_with("seed=")) seed = std::stoull(part.substr(5));
       else throw std::invalid_argument(part);
     } catch (const std::exception&) {
-      throw std::invalid_argument("camera 'render:" + arg + "': expected render:IMAGERY[,season=S][,seed=N], not '" + part + "'");
+      throw std::invalid_argument("camera 'render:" + arg + "': " + usage + ", not '" + part + "'");
     }
   }
   if (path.empty()) throw std::invalid_argument("camera 'render:': give the imagery to render from (render:IMAGERY)");
-  if (!(season >= 0.0 && season <= 1.5)) throw std::invalid_argument("camera render: season must be 0..1.5");
-  return std::make_unique<RenderSource>(path, season, seed, o);
+  if (!(world.season >= 0.0 && world.season <= 1.5)) throw std::invalid_argument("camera render: season must be 0..1.5");
+  if (!(world.geometric_change >= 0.0 && world.geometric_change <= 3.0))
+    throw std::invalid_argument("camera render: change must be 0..3");
+  if (!(world.misregistration_m >= 0.0 && world.misregistration_m <= 50.0) ||
+      !(world.map_offset_m >= 0.0 && world.map_offset_m <= 200.0))
+    throw std::invalid_argument("camera render: misreg must be 0..50 m and offset 0..200 m");
+  return std::make_unique<RenderSource>(path, world, seed, o);
 }
 
 }  // namespace orthonav::camera

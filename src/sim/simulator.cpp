@@ -225,14 +225,8 @@ SimSummary simulate(const SimConfig& c) {
   Terrain terrain = Terrain::from_world(frame, c.ground_elevation_m, world_dem ? &*world_dem : nullptr, relief,
                                         lo.x() - margin, lo.y() - margin, hi.x() - lo.x() + 2 * margin,
                                         hi.y() - lo.y() + 2 * margin);
-  Misregistration misreg;
-  {
-    Rng mrng(derive_seed(c.seed, "misregistration"));
-    const double dir = mrng.uniform(0.0, 2.0 * 3.14159265358979323846);
-    misreg.offset_ne_m = c.map_offset_m * Eigen::Vector2d(std::cos(dir), std::sin(dir));
-    misreg.field_n = SmoothField(c.misregistration_rms_m, c.misregistration_wavelength_m, derive_seed(c.seed, "misreg-n"));
-    misreg.field_e = SmoothField(c.misregistration_rms_m, c.misregistration_wavelength_m, derive_seed(c.seed, "misreg-e"));
-  }
+  const Misregistration misreg =
+      Misregistration::draw(c.misregistration_rms_m, c.misregistration_wavelength_m, c.map_offset_m, c.seed);
   const double terrain_top_m = -terrain.min_down_m() + c.ground_elevation_m;
   const Renderer renderer(render, frame, true_camera, terrain, misreg, 16);
   SensorParams sensor_params;

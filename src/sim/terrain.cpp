@@ -11,6 +11,16 @@
 
 namespace orthonav::sim {
 
+Misregistration Misregistration::draw(double rms_m, double wavelength_m, double offset_m, uint64_t seed) {
+  Misregistration m;
+  Rng rng(derive_seed(seed, "misregistration"));
+  const double dir = rng.uniform(0.0, 2.0 * std::numbers::pi);
+  m.offset_ne_m = offset_m * Eigen::Vector2d(std::cos(dir), std::sin(dir));
+  m.field_n = SmoothField(rms_m, wavelength_m, derive_seed(seed, "misreg-n"));
+  m.field_e = SmoothField(rms_m, wavelength_m, derive_seed(seed, "misreg-e"));
+  return m;
+}
+
 SmoothField::SmoothField(double rms, double wavelength_m, uint64_t seed, int components) : rms_(rms) {
   if (!(rms > 0.0)) {
     rms_ = 0.0;

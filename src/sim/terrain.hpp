@@ -73,6 +73,10 @@ class Terrain {
 // d = global offset + smooth field per axis. The map is then misregistered by -d against the world
 // (and against the truth, which stays the world's).
 struct Misregistration {
+  // A field of rms_m per axis (wavelengths 0.5-2x wavelength_m) plus a global offset of offset_m in
+  // a direction drawn from the seed.
+  static Misregistration draw(double rms_m, double wavelength_m, double offset_m, uint64_t seed);
+
   Eigen::Vector2d offset_ne_m = Eigen::Vector2d::Zero();
   SmoothField field_n, field_e;
   Eigen::Vector2d at(double north_m, double east_m) const {
