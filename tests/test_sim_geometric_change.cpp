@@ -33,7 +33,7 @@ double median_abs_diff(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask, 
   for (int y = 0; y < mask.rows; ++y)
     for (int x = 0; x < mask.cols; ++x) {
       if (!mask.at<uint8_t>(y, x)) continue;
-      const int xs = int(std::lround(x - shift.x)), ys = int(std::lround(y - shift.y));
+      const int xs = int(std::lround(double(x) - shift.x)), ys = int(std::lround(double(y) - shift.y));
       if (xs < 0 || ys < 0 || xs >= gb.cols || ys >= gb.rows) continue;
       d.push_back(std::abs(int(ga.at<uint8_t>(y, x)) - int(gb.at<uint8_t>(ys, xs))));
     }

@@ -16,7 +16,6 @@
 #include "camera/sources.hpp"
 #include "geo/attitude.hpp"
 #include "maps/geo_raster.hpp"
-#include "sim/appearance.hpp"
 #include "sim/geometric_change.hpp"
 #include "sim/terrain.hpp"
 #include "sim/camera.hpp"
@@ -53,21 +52,7 @@ class RenderSource final : public FrameSource {
   std::string open() override {
     if (!raster_) {
       try {
-        maps::GeoRaster r = maps::GeoRaster::open(path_);
-        if (world_.geometric_change > 0.0) {
-          sim::GeometricChangeParams gp;
-          gp.strength = world_.geometric_change;
-          gp.seed = sim::derive_seed(seed_, "geometric-change");
-          gp.gsd_m = r.native_gsd_m();
-          r = r.with_image(sim::apply_geometric_change(r.image(), r.valid_mask(), gp));
-        }
-        if (world_.season > 0.0) {
-          sim::SeasonParams sp;
-          sp.strength = world_.season;
-          sp.seed = sim::derive_seed(seed_, "season");
-          sp.gsd_m = r.native_gsd_m();
-          r = r.with_image(sim::apply_season(r.image(), r.valid_mask(), sp));
-        }
+        maps::GeoRaster r = sim::changed_world(maps::GeoRaster::open(path_), world_.geometric_change, world_.season, seed_);
         raster_.emplace(std::move(r));
       } catch (const std::exception& e) {
         return "camera render: imagery: " + std::string(e.what());

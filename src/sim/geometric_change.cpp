@@ -7,6 +7,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "sim/appearance.hpp"
 #include "sim/random.hpp"
 #include "sim/sim_error.hpp"
 
@@ -250,6 +251,24 @@ cv::Mat apply_geometric_change(const cv::Mat& bgr, const cv::Mat& valid, const G
   }
   if (report) *report = rep;
   return out;
+}
+
+maps::GeoRaster changed_world(const maps::GeoRaster& imagery, double geometric_change, double season, uint64_t seed,
+                              GeometricChangeReport* report) {
+  maps::GeoRaster r = imagery;
+  if (report) *report = {};
+  if (geometric_change > 0.0) {
+    const GeometricChangeParams gp{geometric_change, derive_seed(seed, "geometric-change"), r.native_gsd_m()};
+    r = r.with_image(apply_geometric_change(r.image(), r.valid_mask(), gp, report));
+  }
+  if (season > 0.0) {
+    SeasonParams sp;
+    sp.strength = season;
+    sp.seed = derive_seed(seed, "season");
+    sp.gsd_m = r.native_gsd_m();
+    r = r.with_image(apply_season(r.image(), r.valid_mask(), sp));
+  }
+  return r;
 }
 
 }  // namespace orthonav::sim

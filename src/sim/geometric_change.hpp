@@ -9,6 +9,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "maps/geo_raster.hpp"
+
 namespace orthonav::sim {
 
 struct GeometricChangeParams {
@@ -36,5 +38,11 @@ struct GeometricChangeReport {
 // marks pixels with imagery; others stay as they are. Deterministic for a seed and image.
 cv::Mat apply_geometric_change(const cv::Mat& bgr, const cv::Mat& valid, const GeometricChangeParams& params,
                                GeometricChangeReport* report = nullptr);
+
+// The camera's world from the imagery: geometric change (strength 0..3), then the seasonal model
+// (sim/appearance.hpp, 0..1.5) recolouring old and new content alike, each seeded from `seed`.
+// Used by the simulator and the closed loop's rendered camera alike.
+maps::GeoRaster changed_world(const maps::GeoRaster& imagery, double geometric_change, double season, uint64_t seed,
+                              GeometricChangeReport* report = nullptr);
 
 }  // namespace orthonav::sim

@@ -14,7 +14,6 @@
 #include "maps/dem.hpp"
 #include "geo/attitude.hpp"
 #include "maps/geo_raster.hpp"
-#include "sim/appearance.hpp"
 #include "sim/camera.hpp"
 #include "sim/imu.hpp"
 #include "sim/random.hpp"
@@ -118,20 +117,7 @@ SimSummary simulate(const SimConfig& c) {
     map_raster = open_raster(c.map_path, "--map", std::max(2.0, 4.0 * camera_gsd_min_m));
   }
   GeometricChangeReport change;
-  if (c.geometric_change > 0.0) {
-    GeometricChangeParams gp;
-    gp.strength = c.geometric_change;
-    gp.seed = derive_seed(c.seed, "geometric-change");
-    gp.gsd_m = render.native_gsd_m();
-    render = render.with_image(apply_geometric_change(render.image(), render.valid_mask(), gp, &change));
-  }
-  if (c.season_strength > 0.0) {
-    SeasonParams sp;
-    sp.strength = c.season_strength;
-    sp.seed = derive_seed(c.seed, "season");
-    sp.gsd_m = render.native_gsd_m();
-    render = render.with_image(apply_season(render.image(), render.valid_mask(), sp));
-  }
+  render = changed_world(render, c.geometric_change, c.season_strength, c.seed, &change);
   std::vector<const maps::GeoRaster*> coverage_rasters{&render};
   if (map_raster) coverage_rasters.push_back(&*map_raster);
   const CoverageMap coverage(coverage_rasters, std::clamp(4.0 * render.native_gsd_m(), 5.0, 20.0));
