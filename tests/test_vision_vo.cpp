@@ -217,6 +217,7 @@ TEST(VisualOdometry, BadInputAndOrthorectification) {
   EXPECT_FALSE(r.valid);
   EXPECT_FALSE(r.tracking_lost);
   EXPECT_EQ(r.reason, "first frame");
+  EXPECT_EQ(r.loss, VoLoss::kFirstFrame);
   EXPECT_GT(r.corners, 100);
   EXPECT_GT(r.cell_coverage, 0.3);
   r = vo.process({0.0, img, att, 300.0});  // time did not advance
@@ -225,12 +226,16 @@ TEST(VisualOdometry, BadInputAndOrthorectification) {
   r = vo.process({1.0, cv::Mat(), att, 300.0});
   EXPECT_TRUE(r.tracking_lost);
   EXPECT_FALSE(r.reason.empty());
+  EXPECT_EQ(r.loss, VoLoss::kBadInput);
+  EXPECT_STREQ(to_string(r.loss), "bad_input");
   r = vo.process({2.0, img, att, std::nan("")});
   EXPECT_TRUE(r.tracking_lost);
   r = vo.process({3.0, img, att, 300.0});  // re-initialises
   EXPECT_FALSE(r.valid);
   r = vo.process({3.3, img, att, 300.0});  // hovering over the same ground: zero motion
   ASSERT_TRUE(r.valid) << r.reason;
+  EXPECT_EQ(r.loss, VoLoss::kNone);
+  EXPECT_FALSE(r.reacquired);
   EXPECT_LT(r.displacement_ne_m.norm(), 0.2);
   // A resized frame keeps working (intrinsics follow the image).
   cv::Mat half;
@@ -309,7 +314,11 @@ TEST(VisualOdometry, CellCoverageTellsCloudFromGround) {
     cv::Mat radiance;
     render_view(ftan(), cam, {p, att, h_m}).convertTo(radiance, CV_32FC3);
     const cv::Mat ground = sensor.expose(radiance, 1.0 * i, {0.0, 0.0}, i);
-    ground_min = std::min(ground_min, vo.process({2.0 * i, ground, att, h_m}).cell_coverage);
+    const VoResult after = vo.process({2.0 * i, ground, att, h_m});
+    ground_min = std::min(ground_min, after.cell_coverage);
+    if (i > 0) {
+      EXPECT_EQ(after.loss, VoLoss::kNoTexture);  // the cloud before it had nothing to track
+    }
     const cv::Mat cloud = sensor.expose(sensor.cloud_radiance(i), 1.0 * i + 0.5, {0.0, 0.0}, i);
     cloud_max = std::max(cloud_max, vo.process({2.0 * i + 1, cloud, att, h_m}).cell_coverage);
   }
