@@ -85,10 +85,10 @@ struct PipelineConfig {
 struct PipelineStats {
   long frames = 0;
   long vo_valid = 0, vo_lost = 0;
-  long vo_reacquired = 0;
-  long budget_deferred = 0;  // keyframes put off because the match budget was spent (cheap failure)
-  long budget_capped = 0;    // search keyframes given fewer regions than planned for the same reason
-  long texture_rejected = 0; // keyframes failed without matching: the frame had too little texture  // of vo_valid: found by feature matching after LK lost the pair
+  long vo_reacquired = 0;     // of vo_valid: found by feature matching after LK lost the pair
+  long budget_deferred = 0;   // keyframes put off because the match budget was spent (cheap failure)
+  long budget_capped = 0;     // search keyframes planned with fewer regions than usual for the same reason
+  long texture_rejected = 0;  // keyframes failed without matching: the frame had too little texture
   long vo_fused = 0, vo_rejected = 0;
   long keyframes = 0, matches_tried = 0, matches_ok = 0;
   long fixes_fused = 0, fixes_rejected = 0;

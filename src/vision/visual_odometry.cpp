@@ -117,7 +117,6 @@ std::vector<cv::Point2f> detect_corners(const cv::Mat& img, const VoOptions& o, 
   return out;
 }
 
-
 // ORB matches between two processing images (Lowe's ratio test, one match per current feature):
 // point pairs (previous, current) in processing pixels, found without any motion prior.
 void match_features(const cv::Mat& prev, const cv::Mat& cur, const VoOptions& o, std::vector<cv::Point2f>& p0,
