@@ -226,7 +226,7 @@ cv::Mat apply_geometric_change(const cv::Mat& bgr, const cv::Mat& valid, const G
     }
 
     // 5. Water standing where there was land (a flooded meadow, a higher reservoir): dark, smooth.
-    for (int i = 0, n = std::max(count(0.5), s > 0 && area_km2 >= 4.0 ? 1 : 0); i < n; ++i) {
+    for (int i = 0, n = count(0.5); i < n; ++i) {
       const cv::Point2d c = anywhere();
       const double a = px(rng.uniform(20, 120)), b = px(rng.uniform(20, 120));
       if (b < 1.0) continue;
@@ -241,6 +241,8 @@ cv::Mat apply_geometric_change(const cv::Mat& bgr, const cv::Mat& valid, const G
     }
 
     if (!valid.empty()) bgr.copyTo(out, ~(valid > 0));  // no imagery stays no imagery
+  }
+  if (report && params.strength > 0.0) {  // full-image passes: only when someone reads them
     cv::Mat diff, changed;
     cv::absdiff(out, bgr, diff);
     cv::cvtColor(diff, diff, cv::COLOR_BGR2GRAY);
