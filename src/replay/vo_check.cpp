@@ -83,12 +83,14 @@ VoCheckResult check_vo(const dataset::Dataset& ds, const std::vector<dataset::Tr
       vf.attitude = {0.0, 0.0, 0.0};
     }
     const vision::VoResult r = vo.process(vf);
-    const auto t_now = truth_at(f.t_s), t_before = truth_at(t_prev);
-    const double truth_step_m = t_now && t_before ? (*t_now - *t_before).norm() : 0.0;
-    spdlog::debug("VO check t={:.2f} valid={}{} |d|={:.2f} m (truth {:.2f} m) rot={:.2f} scale={:.3f} tracked={} "
+    if (spdlog::should_log(spdlog::level::debug)) {
+      const auto t_now = truth_at(f.t_s), t_before = truth_at(t_prev);
+      const double truth_step_m = t_now && t_before ? (*t_now - *t_before).norm() : 0.0;
+      spdlog::debug("VO check t={:.2f} valid={}{} |d|={:.2f} m (truth {:.2f} m) rot={:.2f} scale={:.3f} tracked={} "
                   "inliers={} {}",
                   f.t_s, r.valid, r.reacquired ? " (re-acquired)" : "", r.displacement_ne_m.norm(), truth_step_m,
                   r.rotation_residual_deg, r.scale_residual, r.tracked, r.inliers, r.reason);
+    }
     ++out.frames;
     ms_total += r.ms;
     out.vo_ms_max = std::max(out.vo_ms_max, r.ms);
