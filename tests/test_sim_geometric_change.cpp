@@ -12,17 +12,14 @@
 #include "maps/geo_raster.hpp"
 #include "sim/geometric_change.hpp"
 #include "sim/sim_error.hpp"
+#include "vision_test_support.hpp"
 
 using namespace orthonav;
 using namespace orthonav::sim;
 
 namespace {
 
-const maps::GeoRaster& ftan() {
-  static const maps::GeoRaster r =
-      maps::GeoRaster::open(std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif");
-  return r;
-}
+const maps::GeoRaster& ftan() { return vision::vtest::ftan_map(); }
 
 // Median over the mask of |a(p) - b(p - shift)| (grey levels), p on the mask.
 double median_abs_diff(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask, cv::Point2f shift) {

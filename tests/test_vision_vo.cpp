@@ -23,11 +23,7 @@ using namespace orthonav::vision;
 
 namespace {
 
-const maps::GeoRaster& ftan() {
-  static const maps::GeoRaster r =
-      maps::GeoRaster::open(std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif");
-  return r;
-}
+const maps::GeoRaster& ftan() { return vision::vtest::ftan_map(); }
 
 geo::CameraModel vo_camera() {
   geo::CameraModel c = vtest::test_camera(1280, 720, 1100.0);

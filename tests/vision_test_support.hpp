@@ -12,11 +12,21 @@
 
 #include "geo/attitude.hpp"
 #include "geo/geo.hpp"
+#include "maps/geo_raster.hpp"
 #include "maps/map_source.hpp"
 #include "vision/satellite_matcher.hpp"
 #include "vision/synthetic_view.hpp"
 
 namespace orthonav::vision::vtest {
+
+#ifdef ORTHONAV_SOURCE_DIR
+// The bundled Ftan 0.41 m orthophoto, opened once per test process.
+inline const maps::GeoRaster& ftan_map() {
+  static const maps::GeoRaster r =
+      maps::GeoRaster::open(std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif");
+  return r;
+}
+#endif
 
 // A north-up image whose pixel centres span [top_left, bottom_right] linearly in lat/lon (EPSG:4326).
 class ImageMapSource final : public maps::MapSource {
