@@ -1,7 +1,8 @@
 // The autopilot's heading bias as an ESKF state (issue #10 item 1): the AHRS reports true yaw plus
 // a random-walk bias, the satellite matcher measures the true yaw at keyframes; over 50 simulated
-// runs the bias's NEES lies inside its 95 % band, a 5 deg bias is learned as well as none, wrong or
-// invalid heading measurements are refused, and a restart starts from a saved bias.
+// runs the bias's NEES lies inside its 95 % band, a 5 deg bias is learned as well as none, a 10 deg one
+// (beyond the prior) is re-anchored by agreeing headings, wrong or invalid heading measurements are
+// refused, and a restart starts from a saved bias.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -97,6 +98,29 @@ TEST(EskfHeading, AFiveDegreeBiasIsLearnedAsWellAsNone) {
   EXPECT_LT(worst_after(five.r, 30.0), worst_after(none.r, 30.0) + 2.0);
 }
 
+TEST(EskfHeading, ATenDegreeBiasIsReanchoredByAgreeingHeadings) {
+  // GIVEN an AHRS 10 deg off (5 sigma of the filter's 2 deg prior: a compass-only heading): the
+  // matcher's first heading is gated out
+  const HeadingRun ten = fly(41, 10.0 * kDeg), none = fly(41, 0.0);
+  auto worst_after = [](const RunResult& r, double t_s) {
+    double m = 0.0;
+    for (size_t k = 0; k < r.epochs.size(); ++k)
+      if (r.epochs[k].t_s >= t_s) m = std::max(m, r.horiz_error_m[k]);
+    return m;
+  };
+  const double b_err = std::abs(ten.r.epochs.back().error(err::kBy.offset));
+  std::printf("[heading] bias 10 deg: true %.2f, estimate %.2f deg (sigma %.2f), worst position error after 60 s "
+              "%.1f m (none: %.1f m); heading fixes fused %u / %u\n",
+              ten.r.epochs.back().ahrs_yaw_bias_rad / kDeg, ten.final_bias_rad / kDeg, ten.final_sigma_rad / kDeg,
+              worst_after(ten.r, 60.0), worst_after(none.r, 60.0), ten.heading_fused, none.heading_fused);
+  // THEN the second, agreeing heading re-anchors the split between heading and bias: the bias is
+  // learned to within 3 sigma, every later heading is fused and the position ends as good as with none
+  EXPECT_LT(b_err, 3.0 * ten.final_sigma_rad);
+  EXPECT_LT(ten.final_sigma_rad, 0.5 * kDeg);
+  EXPECT_GE(ten.heading_fused + 2, none.heading_fused);
+  EXPECT_LT(worst_after(ten.r, 60.0), worst_after(none.r, 60.0) + 2.0);
+}
+
 TEST(EskfHeading, WithoutTheMatcherTheBiasKeepsItsPrior) {
   // GIVEN no heading measurements: the AHRS alone cannot tell its yaw from its bias
   const HeadingRun h = fly(43, 3.0 * kDeg, 0.0);
@@ -120,6 +144,12 @@ TEST(EskfHeading, WrongAndInvalidHeadingsAreRefused) {
   // A wrong fix's rotation 40 deg off is gated out and changes nothing...
   EXPECT_EQ(filter.fuse_heading(t, yaw + 40.0 * kDeg, 0.5 * kDeg), FusionOutcome::kRejectedGate);
   EXPECT_EQ(filter.ahrs_yaw_bias_rad(), b0);
+  // ...and so is a second wrong one that does not agree with the first: no heading re-anchor
+  EXPECT_EQ(filter.fuse_heading(t, yaw - 25.0 * kDeg, 0.5 * kDeg), FusionOutcome::kRejectedGate);
+  EXPECT_EQ(filter.ahrs_yaw_bias_rad(), b0);
+  std::vector<FilterEvent> events;
+  filter.poll_events(events);
+  for (const auto& e : events) EXPECT_NE(e.type, EventType::kHeadingReanchor);
   // ...NaN, an impossible sigma and a non-finite time are invalid inputs, counted
   const auto dropped = filter.counters().inputs_dropped;
   EXPECT_EQ(filter.fuse_heading(t, std::nan(""), 0.01), FusionOutcome::kRejectedInvalid);

@@ -66,6 +66,34 @@ TEST(EskfOutput, AccuracyFieldsComeFromTheCovariance) {
   EXPECT_LT((g.v_ned_mps - filter.state().v_ned_mps).norm(), 1e-12);
 }
 
+TEST(EskfOutput, TheMapsOwnErrorIsInTheAccuracyOnceAFixAnchorsIt) {
+  const Flight f = generate(straight(30.0));
+  EskfConfig cfg = matched_config();
+  cfg.output.reference_sigma_m = 3.0;
+  // GIVEN a flight on VO alone: nothing is registered to a map yet
+  {
+    FilterRun fr(f, 3, cfg);
+    RunOptions o;
+    o.vo_sigma_m = 0.5;
+    fr(o);
+    const GpsOutputSnapshot g = fr.filter.output();
+    EXPECT_NEAR(g.horiz_accuracy_m, g.sigma_h_m, 1e-9);
+  }
+  // WHEN satellite fixes anchor it
+  FilterRun fr(f, 3, cfg);
+  RunOptions o;
+  o.vo_sigma_m = 0.5;
+  o.sat_every_s = 3.0;
+  fr(o);
+  const GpsOutputSnapshot g = fr.filter.output();
+  ASSERT_GT(fr.filter.aid(AidKind::kSatellite).n_fused, 0u);
+  // THEN horiz_accuracy carries the map's error in quadrature (per axis: 2 x 3^2 in DRMS), while
+  // sigma_h, which the drift budget and the gates use, stays the filter's own
+  const ErrCov p = fr.filter.covariance();
+  EXPECT_NEAR(g.sigma_h_m, std::sqrt(p(0, 0) + p(1, 1)), 1e-9);
+  EXPECT_NEAR(g.horiz_accuracy_m, std::sqrt(p(0, 0) + p(1, 1) + 18.0), 1e-9);
+}
+
 TEST(EskfOutput, ConfidenceLevelsFollowE5) {
   const ConfidenceConfig c;
   const double t = 1000.0;

@@ -29,6 +29,7 @@ const char* to_string(EventType e) {
     case EventType::kMeasurementTooLate: return "measurement_too_late";
     case EventType::kCovarianceRepaired: return "covariance_repaired";
     case EventType::kAttitudeRealigned: return "attitude_realigned";
+    case EventType::kHeadingReanchor: return "heading_reanchor";
   }
   return "?";
 }

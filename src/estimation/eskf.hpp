@@ -65,6 +65,12 @@ struct HeadingAidConfig {
   // flights); camera-mount misalignment and orthorectification with a 0.5 deg roll/pitch error add
   // about as much again (a judgment value, not fitted).
   double min_sigma_rad = 0.5 * kDegToRad;
+  // Two gated-out headings within this window that agree with each other (within 3 sigma of their
+  // noise) say the split between true heading and AHRS bias is wrong by more than the covariance
+  // allows (a compass further off than its datasheet): that split's variance grows by the
+  // innovation squared and the heading is fused. Only fixes the position gate accepted (or
+  // re-anchored on) carry a heading, so a false match does not get here.
+  double reanchor_window_s = 60.0;
 };
 
 struct IntegrityConfig {
@@ -120,6 +126,7 @@ enum class EventType : uint8_t {
   kMeasurementTooLate,   // older than the history buffer
   kCovarianceRepaired,   // non-finite or non-positive variance fixed
   kAttitudeRealigned,    // a large, covariance-consistent AHRS innovation reset the attitude (value: rad)
+  kHeadingReanchor,      // two agreeing rejected matcher headings widened the heading/bias split (value: rad)
 };
 const char* to_string(EventType e);
 
@@ -229,6 +236,8 @@ class Eskf {
     int n_rejected = 0;
     double time_last_reanchor_s = kNever;
     int n_reanchors = 0;
+    // The last gated-out matcher heading (innovation, its noise variance), for the heading re-anchor.
+    double heading_rejected_t_s = kNever, heading_rejected_y_rad = 0.0, heading_rejected_r_rad2 = 0.0;
     int n_position_resets = 0;
     int n_cov_repairs = 0;
   };
@@ -246,7 +255,7 @@ class Eskf {
 
   FusionOutcome apply_attitude(Core& c, const MeasurementRecord& r, bool first);
   FusionOutcome apply_altitude(Core& c, const MeasurementRecord& r);
-  FusionOutcome apply_heading(Core& c, const MeasurementRecord& r);
+  FusionOutcome apply_heading(Core& c, const MeasurementRecord& r, bool first);
   FusionOutcome apply_position(Core& c, const MeasurementRecord& r, AidKind kind, bool first);
   FusionOutcome on_position_rejected(Core& c, const MeasurementRecord& r, AidKind kind, const Eigen::Vector2d& z,
                                      const Eigen::Vector2d& y, double tau, bool first);

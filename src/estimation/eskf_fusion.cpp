@@ -28,7 +28,7 @@ void Eskf::apply(Core& c, MeasurementRecord& r) {
     case RecordKind::kSatellite: o = apply_position(c, r, AidKind::kSatellite, first); break;
     case RecordKind::kHint: o = apply_position(c, r, AidKind::kHint, first); break;
     case RecordKind::kClone: apply_clone(c, r); o = FusionOutcome::kFused; break;
-    case RecordKind::kHeading: o = apply_heading(c, r); break;
+    case RecordKind::kHeading: o = apply_heading(c, r, first); break;
   }
   r.outcome = o;
 }
@@ -170,7 +170,7 @@ FusionOutcome Eskf::apply_altitude(Core& c, const MeasurementRecord& r) {
   return o;
 }
 
-FusionOutcome Eskf::apply_heading(Core& c, const MeasurementRecord& r) {
+FusionOutcome Eskf::apply_heading(Core& c, const MeasurementRecord& r, bool first) {
   const HeadingAidConfig& a = config_.heading;
   AidSourceStatus& s = c.aid[static_cast<int>(AidKind::kHeading)];
   const Linearized<1> lin = heading_model(c.x, r.z(0), std::sqrt(r.r(0, 0)));
@@ -178,6 +178,27 @@ FusionOutcome Eskf::apply_heading(Core& c, const MeasurementRecord& r) {
     aid_on_received(s, r.t_s);
     aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kRejectedModel);
     return FusionOutcome::kRejectedModel;
+  }
+  // Heading re-anchor (see HeadingAidConfig): u moves the true yaw by +1 (the global rotation of a
+  // unit yaw step, H u = 1) and the AHRS bias by -1, leaving the AHRS's own yaw (yaw + b) where it
+  // is — the direction only the matcher observes.
+  const double y = lin.y(0), r_used = s.noise_scale * lin.r(0, 0);
+  const double nis = y * y / ((lin.h * c.p * lin.h.transpose())(0, 0) + r_used);
+  if (a.aid.gate_enabled && std::isfinite(nis) && nis > thresholds(AidKind::kHeading).gate) {
+    const bool agrees = r.t_s - c.heading_rejected_t_s <= a.reanchor_window_s &&
+                        std::abs(y - c.heading_rejected_y_rad) <= 3.0 * std::sqrt(r_used + c.heading_rejected_r_rad2);
+    if (!agrees) {
+      c.heading_rejected_t_s = r.t_s;
+      c.heading_rejected_y_rad = y;
+      c.heading_rejected_r_rad2 = r_used;
+    } else {
+      AugVector u = AugVector::Zero();
+      u.segment<3>(err::kTheta.offset) = euler_to_global_rotation(geo::euler_from_quat(c.x.q_body_to_ned)).col(2);
+      u(err::kBy.offset) = -1.0;
+      c.p += (y * y) * u * u.transpose();
+      c.heading_rejected_t_s = kNever;
+      if (first) emit(r.t_s, EventType::kHeadingReanchor, AidKind::kHeading, std::abs(y));
+    }
   }
   const Eigen::Matrix<double, 1, 1> z(r.z(0));
   FusionOutcome o = kalman_update<1>(c, AidKind::kHeading, lin.y, lin.h, lin.r, z, r.t_s, a.aid.gate_enabled);

@@ -139,7 +139,8 @@ GpsOutputSnapshot make_gps_output(const PublishedState& s, double t_s, const Out
   const double sigma_d = std::sqrt(std::max(0.0, p(2, 2)));
   const double sigma_vh = std::sqrt(std::max(0.0, p(3, 3) + p(4, 4)));
   o.sigma_h_m = sigma_h;
-  o.horiz_accuracy_m = config.horiz_accuracy_scale * sigma_h;
+  const double ref2 = s.anchors.sat_fused_s != kNever ? 2.0 * config.reference_sigma_m * config.reference_sigma_m : 0.0;
+  o.horiz_accuracy_m = config.horiz_accuracy_scale * std::sqrt(sigma_h * sigma_h + ref2);
   o.vert_accuracy_m = config.vert_accuracy_scale * sigma_d;
   o.speed_accuracy_mps = sigma_vh;
   o.v_ned_mps = x.v_ned_mps;

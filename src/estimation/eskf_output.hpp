@@ -51,6 +51,11 @@ struct OutputConfig {
   double max_input_age_s = 2.0;         // no input for this long: no valid estimate
   double max_extrapolation_s = 1.0;     // the predictor integrates the last IMU at most this long
   double horiz_accuracy_scale = 1.0;    // k in horiz_accuracy = k * sigma_h
+  // Per-axis error of the absolute reference the fixes are registered to (the map's georeference):
+  // correlated over the flight, so no number of fixes averages it out and P does not hold it. Once a
+  // satellite fix has been fused, horiz_accuracy = k * sqrt(sigma_h^2 + 2 reference_sigma^2) (a
+  // consider term, output only; sigma_h, the drift budget and the gates keep the filter's own).
+  double reference_sigma_m = 0.0;
   double vert_accuracy_scale = 1.0;
   double hdop_reference_m = 5.0;        // hdop = horiz_accuracy / this (ArduPilot needs some hdop)
   ConfidenceConfig confidence;
@@ -79,7 +84,7 @@ struct GpsOutputSnapshot {
   geo::LatLonAlt position;             // alt in the reference of the start-up fix
   Eigen::Vector3d v_ned_mps = Eigen::Vector3d::Zero();
   double yaw_rad = 0.0;                // informational; GPS_INPUT yaw should stay 0 ("not available")
-  double horiz_accuracy_m = 0.0;       // k * sigma_h (see the convention above)
+  double horiz_accuracy_m = 0.0;       // k * sigma_h (see the convention above; + the reference term)
   double vert_accuracy_m = 0.0;
   double speed_accuracy_mps = 0.0;
   double hdop = 99.99, vdop = 99.99;
