@@ -10,7 +10,8 @@
 #   scripts/eval_flights.sh [OUT_DIR] [dev|heldout ...]   (default OUT_DIR: build/eval-flights, both sets)
 #
 # SEEDS (default 10) runs per flight, seeds BASE+1..BASE+SEEDS with BASE per flight below; DURATION
-# (default 240 s); WORLD_OFF=1 turns the world effects off (the old flat, known-sensor world).
+# (default 240 s); WORLD_OFF=1 turns the world effects off (the old flat, known-sensor world);
+# ONLY=REGEX runs only the flights whose name matches (to split a set over processes).
 set -euo pipefail
 source "$(dirname "$0")/flight_data.sh"
 flight_setup eval_flights build/eval-flights "$@"
@@ -77,6 +78,7 @@ for set in $SETS; do
   for spec in "${FLIGHTS[@]}"; do
     IFS='|' read -r s name base map camera opts <<< "$spec"
     [ "$s" = "$set" ] || continue
+    [ -z "${ONLY:-}" ] || [[ "$name" =~ $ONLY ]] || continue
     for k in $(seq 1 "$SEEDS"); do
       seed=$((base + k))
       dir=$OUT/$set/$name-$seed

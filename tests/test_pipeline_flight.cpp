@@ -108,11 +108,18 @@ BiasFlight fly_with_ahrs_bias(double bias_deg) {
   return out;
 }
 
+// The unbiased flight both bias tests compare with, flown once.
+const BiasFlight& unbiased_flight() {
+  static const BiasFlight none = fly_with_ahrs_bias(0.0);
+  return none;
+}
+
 }  // namespace
 
 TEST(PipelineFlight, AFiveDegreeAutopilotHeadingBiasReanchorsAsWellAsNone) {
   // GIVEN the same flight with an autopilot heading bias of 0 and of 5 deg
-  const BiasFlight none = fly_with_ahrs_bias(0.0), five = fly_with_ahrs_bias(5.0);
+  const BiasFlight& none = unbiased_flight();
+  const BiasFlight five = fly_with_ahrs_bias(5.0);
   for (const auto* f : {&none, &five})
     std::printf("[bias] true bias at the end %.2f deg, estimated %.2f deg; within 20 m %.1f %%, median %.1f m, max "
                 "%.1f m; fixes %d, searches %d re-anchored %d\n",
@@ -127,4 +134,22 @@ TEST(PipelineFlight, AFiveDegreeAutopilotHeadingBiasReanchorsAsWellAsNone) {
   EXPECT_GE(five.score.within_20m, none.score.within_20m - 0.02);
   EXPECT_LE(five.score.median_m, none.score.median_m + 1.0);
   EXPECT_GE(five.fixes.fixes, 0.8 * none.fixes.fixes);
+}
+
+TEST(PipelineFlight, ATwelveDegreeHeadingErrorIsFoundByTheSearchsHeadingSweep) {
+  // GIVEN an autopilot heading 12 deg off (6 sigma of the filter's prior: a compass-only heading),
+  // beyond the matcher's normal +-3 deg sweep
+  const BiasFlight& none = unbiased_flight();
+  const BiasFlight twelve = fly_with_ahrs_bias(12.0);
+  std::printf("[bias] 12 deg: true bias at the end %.2f deg, estimated %.2f deg; within 20 m %.1f %%, median %.1f m, "
+              "max %.1f m; fixes %d, searches %d re-anchored %d (none: %.1f %%, median %.1f m)\n",
+              twelve.true_bias_deg, twelve.heading_offset_deg, 100 * twelve.score.within_20m, twelve.score.median_m,
+              twelve.score.max_m, twelve.fixes.fixes, twelve.fixes.searches, twelve.fixes.reanchored,
+              100 * none.score.within_20m, none.score.median_m);
+  // THEN the search's wide sweep finds the map, the agreeing headings re-anchor the bias, and the
+  // flight holds nearly the accuracy of the unbiased one
+  EXPECT_NEAR(twelve.heading_offset_deg, twelve.true_bias_deg, 1.5);
+  EXPECT_EQ(twelve.fixes.reanchored, twelve.fixes.searches);
+  EXPECT_GE(twelve.score.within_20m, none.score.within_20m - 0.05);
+  EXPECT_LE(twelve.score.median_m, none.score.median_m + 2.0);
 }

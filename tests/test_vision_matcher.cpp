@@ -75,6 +75,50 @@ TEST(SatelliteMatcher, SameEpochNaipSanity) {
   EXPECT_GE(c.hit_rate(), 0.8);
 }
 
+TEST(SatelliteMatcher, HeadingSweepFollowsTheHeadingSigma) {
+  CpuMatcherOptions o;
+  using V = std::vector<double>;
+  // The narrowest sweep unless the request says its heading is uncertain; 2 sigma, capped.
+  EXPECT_EQ(yaw_hypotheses_deg(o, 0.0), (V{0, -3, 3}));
+  EXPECT_EQ(yaw_hypotheses_deg(o, std::nan("")), (V{0, -3, 3}));
+  EXPECT_EQ(yaw_hypotheses_deg(o, geo::deg2rad(2.24)), (V{0, -3, 3}));
+  EXPECT_EQ(yaw_hypotheses_deg(o, geo::deg2rad(3.0)), (V{0, -3, 3}));
+  EXPECT_EQ(yaw_hypotheses_deg(o, geo::deg2rad(4.5)), (V{0, -3, 3, -9, 9}));
+  EXPECT_EQ(yaw_hypotheses_deg(o, geo::deg2rad(7.5)), (V{0, -3, 3, -9, 9, -15, 15}));
+  EXPECT_EQ(yaw_hypotheses_deg(o, geo::deg2rad(40.0)).size(), 7u);
+
+  // GIVEN frames whose given yaw is 10 deg off (a compass-only heading), same-epoch imagery
+  CpuSatelliteMatcher m;
+  const auto cam = test_camera();
+  std::mt19937 rng(11);
+  RateCounter narrow, wide;
+  std::vector<double> rot_err_deg;
+  int hypotheses_narrow = 0;
+  for (int i = 0; i < 8; ++i) {
+    TrialOptions to;
+    to.yaw_sigma_deg = 0.0;
+    Trial t = make_trial(naip(2016), cam, rng, to);
+    t.request.attitude.yaw += geo::deg2rad(10.0);
+    // WHEN the request says the heading is good (the default sweep) and when it says it is uncertain
+    const SatelliteFix a = m.match(t.request, naip(2016));
+    narrow.add(a, t.truth, 20.0);
+    hypotheses_narrow = std::max(hypotheses_narrow, a.diag.yaw_hypotheses);
+    t.request.yaw_sigma_rad = geo::deg2rad(7.5);
+    const SatelliteFix b = m.match(t.request, naip(2016));
+    wide.add(b, t.truth, 20.0);
+    // the measured heading (given + rotation) is the true one
+    if (b.ok) rot_err_deg.push_back(b.diag.rotation_deg + 10.0);
+  }
+  report("10 deg yaw error, narrow sweep", narrow);
+  report("10 deg yaw error, +-15 deg sweep", wide);
+  // THEN only the wide sweep fixes them, with the heading error measured
+  EXPECT_LE(hypotheses_narrow, 3);
+  EXPECT_LE(narrow.hit_rate(), 0.25);
+  EXPECT_GE(wide.hit_rate(), 0.75);
+  EXPECT_EQ(wide.false_fixes, 0);
+  for (double e : rot_err_deg) EXPECT_LT(std::abs(e), 1.5);
+}
+
 TEST(SatelliteMatcher, WrongPriorNeverFixes) {
   // The truth lies 700-1000 m from a prior that claims 50 m: whatever the window holds is wrong.
   CpuSatelliteMatcher m;

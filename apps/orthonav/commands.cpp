@@ -73,7 +73,7 @@ void print_report(const replay::ReplayReport& report) {
               << f.reanchor_median_s << " s, max " << f.reanchor_max_s << " s (searches.csv)\n";
     std::cout << "cheap failure: " << f.texture_rejected << " keyframes rejected for lack of texture (not matched); "
               << "match budget: " << f.budget_deferred << " keyframes put off, " << f.budget_capped
-              << " search keyframes given fewer regions\n";
+              << " search keyframes given fewer regions; " << f.yaw_hypotheses << " coarse headings correlated\n";
     if (f.baseline) {
       const auto& b = *f.baseline;
       std::cout << "naive baseline on the same " << b.keyframes << " keyframes: ours " << b.ours_fixes << " fixes ("

@@ -1,5 +1,6 @@
 #include "pipeline/nav_pipeline.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -11,6 +12,13 @@ namespace orthonav::pipeline {
 namespace {
 using estimation::eskf::FusionOutcome;
 
+// The filter's configuration with the map's georeference error as its output's reference term.
+estimation::eskf::EskfConfig filter_config(const PipelineConfig& c, bool has_map) {
+  estimation::eskf::EskfConfig e = c.eskf;
+  if (has_map) e.output.reference_sigma_m = std::max(e.output.reference_sigma_m, c.map_reference_sigma_m);
+  return e;
+}
+
 bool accepted(FusionOutcome o) {
   return o == FusionOutcome::kFused || o == FusionOutcome::kQueued || o == FusionOutcome::kReset;
 }
@@ -19,7 +27,7 @@ bool accepted(FusionOutcome o) {
 NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapSource> map)
     : config_(std::move(config)),
       map_(std::move(map)),
-      filter_(config_.eskf),
+      filter_(filter_config(config_, map_ != nullptr)),
       vo_(config_.camera, config_.vo),
       matcher_(config_.matcher),
       keyframes_(config_.keyframes),
@@ -167,9 +175,21 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
   ++stats_.keyframes;
   const auto plan = reloc_.plan_keyframe(frame.t_s, predicted, cov_ne, allowed);
   if (plan.searching && allowed < config_.reloc.regions_per_keyframe) ++stats_.budget_capped;
-  budget_.spend(int(plan.regions.size()));
+  budget_.spend(double(plan.regions.size()));
   const double heading_off = config_.correct_heading ? heading_offset_rad() : 0.0;
   const geo::EulerRad attitude = corrected_attitude();
+  // The heading the requests carry is uncertain by the filter's bias sigma and the AHRS's own noise.
+  const double yaw_sigma_rad = std::hypot(config_.correct_heading ? heading_offset_sigma_rad() : 0.0,
+                                          config_.ahrs_yaw_white_sigma_rad);
+  // A search that has failed as many keyframes as it takes to ask the operator, while no matcher
+  // heading has confirmed the filter's for heading_confirmed_s, sweeps the heading wide too, at the
+  // dead-reckoned position only (the likeliest region; the sweep costs about two requests more,
+  // charged to the budget). A confirmed heading drifts 0.1 deg/sqrt(s): the search failing then is
+  // not the heading's, and the budget is better spent on regions.
+  const double since_heading_s =
+      frame.t_s - filter_.filter().aid(estimation::eskf::AidKind::kHeading).time_last_fused_s;
+  const bool sweep_wide = plan.searching && reloc_.consecutive_failures() >= config_.reloc.failures_to_request &&
+                          !(since_heading_s <= config_.heading_confirmed_s);
   for (const auto& region : plan.regions) {
     vision::MatchRequest req;
     req.t_frame_s = frame.t_s;
@@ -178,6 +198,8 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
     req.attitude = attitude;
     req.height_agl_m = height_agl_m(region.center);  // the terrain under this hypothesis
     req.attitude_sigma_rad = config_.attitude_sigma_rad;
+    req.yaw_sigma_rad = sweep_wide && region.offset_m == 0.0 ? std::max(yaw_sigma_rad, config_.search_yaw_sigma_rad)
+                                                              : yaw_sigma_rad;
     req.predicted = region.center;
     req.predicted_cov_ne_m2 = cov_ne;
     req.search_radius_override_m = region.radius_m;
@@ -249,6 +271,9 @@ std::optional<vision::SatelliteFix> NavPipeline::vote(const MatchAttempt& a) {
 std::size_t NavPipeline::record_attempt(const RequestMeta& m, const vision::SatelliteFix& fix) {
   stats_.match_ms_total += fix.diag.ms_total;
   stats_.match_ms_max = std::max(stats_.match_ms_max, fix.diag.ms_total);
+  // The request was paid for as up to three headings; a wider sweep pays the rest now.
+  stats_.yaw_hypotheses += fix.diag.yaw_hypotheses;
+  budget_.spend(std::max(0, fix.diag.yaw_hypotheses - 3) / 3.0);
   MatchAttempt a;
   a.t_frame_s = m.t_frame_s;
   a.searched_around = m.searched_around;

@@ -54,6 +54,11 @@ struct PipelineConfig {
   std::shared_ptr<const maps::Dem> dem;
   double match_latency_s = 0.5;      // frame capture -> fix reaches the filter
   double attitude_sigma_rad = 0.005; // autopilot roll/pitch accuracy, enters the fix covariance
+  // The map's own georeference error per axis, which a map-anchored estimate carries however many
+  // fixes it has (EskfConfig output.reference_sigma_m, set from this when there is a map). 2.5 m:
+  // a stated 5 m CE90 (NAIP's 6 m at 95 %, commercial orthos 3-5 m CE90) as a per-axis sigma; a
+  // datasheet-style value, not fitted to a flight.
+  double map_reference_sigma_m = 2.5;
   estimation::eskf::EskfConfig eskf;
   vision::VoOptions vo;
   vision::CpuMatcherOptions matcher;
@@ -72,6 +77,14 @@ struct PipelineConfig {
   bool correct_heading = true;
   double matcher_yaw_sigma_rad = 0.0044;  // 0.25 deg: measured spread of the matcher's yaw error
   double ahrs_yaw_white_sigma_rad = 0.0175;  // 1 deg: the per-frame AHRS yaw noise the bias does not explain
+  // A search that keeps failing may fail because the heading is further off than the filter
+  // believes (compass-only heading after a start without GPS, magnetic interference: 5-10 deg is
+  // common): once it has failed reloc.failures_to_request keyframes in a row, and no matcher
+  // heading has been fused for heading_confirmed_s, its region at the dead-reckoned position sweeps
+  // the heading as if it were uncertain by at least this (7.5 deg: the matcher's +-15 deg limit at
+  // its 2 sigma). Judgment values.
+  double search_yaw_sigma_rad = 0.131;
+  double heading_confirmed_s = 60.0;  // ...unless a matcher heading was fused this recently (judgment value)
   // Optional yardstick: run this matcher too on every normal-mode keyframe (same request), record
   // its result beside the real one and never fuse it (replay --compare-naive).
   std::shared_ptr<vision::SatelliteMatcher> shadow_matcher;
@@ -89,6 +102,7 @@ struct PipelineStats {
   long budget_deferred = 0;   // keyframes put off because the match budget was spent (cheap failure)
   long budget_capped = 0;     // search keyframes planned with fewer regions than usual for the same reason
   long texture_rejected = 0;  // keyframes failed without matching: the frame had too little texture
+  long yaw_hypotheses = 0;    // coarse headings the matcher correlated, over all requests
   long vo_fused = 0, vo_rejected = 0;
   long keyframes = 0, matches_tried = 0, matches_ok = 0;
   long fixes_fused = 0, fixes_rejected = 0;

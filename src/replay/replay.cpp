@@ -81,6 +81,7 @@ FixSummary summarize_fixes(const pipeline::NavPipeline& p, const std::vector<dat
   s.budget_deferred = p.stats().budget_deferred;
   s.budget_capped = p.stats().budget_capped;
   s.texture_rejected = p.stats().texture_rejected;
+  s.yaw_hypotheses = p.stats().yaw_hypotheses;
   std::ofstream out(csv);
   out << "t_s,lat_deg,lon_deg,sigma_m,fused,error_m\n";
   std::vector<double> errors;
@@ -167,7 +168,7 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
   std::ofstream out(csv);
   out << "t_s,region_offset_m,search_radius_m,prior_error_m,heading_offset_deg,ok,fused,reason,error_m,sigma_m,"
          "peak,uniqueness,peak_to_sidelobe,inliers,patches,rotation_deg,scale,frame_structure,ms,"
-         "naive_ok,naive_error_m,naive_ms,voted\n";
+         "naive_ok,naive_error_m,naive_ms,voted,yaw_hypotheses,coarse_px,fine_px\n";
   for (const auto& a : p.match_attempts()) {
     const dataset::TruthRecord* rec = dataset::truth_at(truth, a.t_frame_s);
     const bool has_truth = rec != nullptr;
@@ -178,11 +179,12 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
     const double naive_err = has_truth && a.shadow_ok ? geo::distance_m(a.shadow_position, tr) : -1.0;
     char line[512];
     std::snprintf(line, sizeof line,
-                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f,%d,%.3f,%.1f,%d\n",
+                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f,%d,%.3f,%.1f,%d,%d,%d,%d\n",
                   a.t_frame_s, a.region_offset_m, d.search_radius_m, prior_err, a.heading_offset_deg, a.ok ? 1 : 0,
                   a.fused ? 1 : 0, vision::to_string(a.reason), err, a.sigma_m, d.peak_score, d.uniqueness,
                   d.peak_to_sidelobe, d.patches_inliers, d.patches_tried, d.rotation_deg, d.scale, d.frame_structure,
-                  d.ms_total, a.shadow_run ? (a.shadow_ok ? 1 : 0) : -1, naive_err, a.shadow_ms, a.voted ? 1 : 0);
+                  d.ms_total, a.shadow_run ? (a.shadow_ok ? 1 : 0) : -1, naive_err, a.shadow_ms, a.voted ? 1 : 0,
+                  d.yaw_hypotheses, d.coarse_window_px, d.fine_window_px);
     out << line;
   }
 }

@@ -63,6 +63,7 @@ struct FixSummary {
   double reanchor_median_s = 0.0, reanchor_max_s = 0.0;  // search start -> re-anchoring fix delivered
   long budget_deferred = 0, budget_capped = 0;  // keyframes put off / searches capped by the match budget
   long texture_rejected = 0;  // keyframes failed without matching (too little texture in the frame)
+  long yaw_hypotheses = 0;           // coarse headings correlated over all matches
   std::optional<BaselineComparison> baseline;
 };
 

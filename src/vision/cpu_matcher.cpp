@@ -156,6 +156,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
   // ---- coarse: whole frame against the whole search window ----
   auto t = Clock::now();
   const int win_c = int(std::ceil((diag_m + 2 * radius) / gsd_c)) + 8;
+  fix.diag.coarse_window_px = win_c;
   const maps::MapWindow wc = map.window({req.predicted, gsd_c, 0.0, win_c, win_c});
   if (wc.valid_fraction < o.min_map_valid_fraction)
     return finish(reject(fix, NoFixReason::kNoMapCoverage, "map window " + fmt(100 * wc.valid_fraction, 0) + "% valid"));
@@ -173,7 +174,9 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
   bool have = false;
   Hyp best;
   const double cw = (win_c - 1) / 2.0;
-  for (double dyaw_deg : o.yaw_offsets_deg) {
+  const std::vector<double> yaw_offsets_deg = yaw_hypotheses_deg(o, req.yaw_sigma_rad);
+  for (double dyaw_deg : yaw_offsets_deg) {
+    ++fix.diag.yaw_hypotheses;
     t = Clock::now();
     geo::EulerRad att = req.attitude;
     att.yaw += dyaw_deg * std::numbers::pi / 180.0;
@@ -184,7 +187,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     if (!extractor.extract(ortho.image, ortho.valid, gsd_c, tf, why))
       return finish(reject(fix, NoFixReason::kBackendError, "frame: " + why));
     fix.diag.ms_ortho += ms_since(t);
-    if (dyaw_deg == o.yaw_offsets_deg.front()) fix.diag.frame_structure = tf.mean_weight;
+    if (dyaw_deg == yaw_offsets_deg.front()) fix.diag.frame_structure = tf.mean_weight;
     if (tf.mean_weight < o.min_frame_structure)
       return finish(reject(fix, NoFixReason::kLowStructure, "frame structure " + fmt(tf.mean_weight, 3)));
     Cropped tc;
@@ -229,131 +232,166 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
   const geo::LatLon coarse_ll = fix.diag.candidate;
 
   // ---- fine: independent patches around the coarse solution, then a robust similarity ----
-  t = Clock::now();
-  geo::EulerRad att = req.attitude;
-  att.yaw += best.yaw_offset_rad;
-  const GroundProjector proj(cam, att, req.height_agl_m);
-  const OrthoImage of = orthorectify(grey, proj, gsd_f, int(2.0 * o.coarse_template_px * gsd_c / gsd_f));
-  FeatureField tff;
-  if (of.empty() || !extractor.extract(of.image, of.valid, gsd_f, tff, why))
-    return finish(reject(fix, NoFixReason::kBackendError, "fine frame: " + why));
-  Cropped tcf;
-  if (!crop_to_valid(tff, tcf)) return finish(reject(fix, NoFixReason::kBadInput, "fine frame empty"));
-  const double half_diag_m = 0.5 * gsd_f * std::hypot(tcf.data.cols, tcf.data.rows);
-  const int search_px = int(std::ceil(2.0 * gsd_c / gsd_f + 0.06 * half_diag_m / gsd_f)) + 2;
-  const int win_f = int(std::ceil(std::hypot(tcf.data.cols, tcf.data.rows))) + 2 * search_px + 8;
-  const maps::MapWindow wf = map.window({coarse_ll, gsd_f, 0.0, win_f, win_f});
-  FeatureField mff;
-  if (!extractor.extract(to_grey8(wf.image), wf.valid, gsd_f, mff, why))
-    return finish(reject(fix, NoFixReason::kBackendError, "fine window: " + why));
-  const double cf = (win_f - 1) / 2.0;
-  const Eigen::Vector2d p0f = of.en_m_to_pixel({0, 0});  // nadir in the uncropped fine ortho
-  // Crop pixel (a, b) is predicted at window pixel (a, b) + shift.
-  const Eigen::Vector2d shift = Eigen::Vector2d(cf, cf) - (p0f - Eigen::Vector2d(tcf.offset.x, tcf.offset.y));
+  double rot_fit_seen_deg = std::nan("");
+  auto fine_stage = [&](double yaw_off_rad, SatelliteFix f) -> SatelliteFix {
+    t = Clock::now();
+    geo::EulerRad att = req.attitude;
+    att.yaw += yaw_off_rad;
+    const GroundProjector proj(cam, att, req.height_agl_m);
+    const OrthoImage of = orthorectify(grey, proj, gsd_f, int(2.0 * o.coarse_template_px * gsd_c / gsd_f));
+    FeatureField tff;
+    if (of.empty() || !extractor.extract(of.image, of.valid, gsd_f, tff, why))
+      return finish(reject(f, NoFixReason::kBackendError, "fine frame: " + why));
+    Cropped tcf;
+    if (!crop_to_valid(tff, tcf)) return finish(reject(f, NoFixReason::kBadInput, "fine frame empty"));
+    const double half_diag_m = 0.5 * gsd_f * std::hypot(tcf.data.cols, tcf.data.rows);
+    const int search_px = int(std::ceil(2.0 * gsd_c / gsd_f + 0.06 * half_diag_m / gsd_f)) + 2;
+    const int win_f = int(std::ceil(std::hypot(tcf.data.cols, tcf.data.rows))) + 2 * search_px + 8;
+    f.diag.fine_window_px = win_f;
+    const maps::MapWindow wf = map.window({coarse_ll, gsd_f, 0.0, win_f, win_f});
+    FeatureField mff;
+    if (!extractor.extract(to_grey8(wf.image), wf.valid, gsd_f, mff, why))
+      return finish(reject(f, NoFixReason::kBackendError, "fine window: " + why));
+    const double cf = (win_f - 1) / 2.0;
+    const Eigen::Vector2d p0f = of.en_m_to_pixel({0, 0});  // nadir in the uncropped fine ortho
+    // Crop pixel (a, b) is predicted at window pixel (a, b) + shift.
+    const Eigen::Vector2d shift = Eigen::Vector2d(cf, cf) - (p0f - Eigen::Vector2d(tcf.offset.x, tcf.offset.y));
 
-  const int tw = tcf.data.cols, th = tcf.data.rows;
-  // Patch centres on a grid in the image (so all land inside the footprint whatever the heading),
-  // each a north-up square in the orthorectified frame.
-  const int psz = std::max(16, int(std::lround(o.patch_size_rel * short_m / gsd_f)));
-  std::vector<cv::Point2f> src, dst;
-  const int nx = std::max(1, o.patch_grid_x), ny = std::max(1, o.patch_grid_y);
-  for (int gy = 0; gy < ny; ++gy)
-    for (int gx = 0; gx < nx; ++gx) {
-      const auto g = proj.pixel_to_ground_en_m(
-          cv::Point2d(cam.width_px * (gx + 0.5) / nx - 0.5, cam.height_px * (gy + 0.5) / ny - 0.5));
-      if (!g) continue;
-      const Eigen::Vector2d c = of.en_m_to_pixel(*g) - Eigen::Vector2d(tcf.offset.x, tcf.offset.y);
-      const cv::Rect pr = cv::Rect(int(std::lround(c.x())) - psz / 2, int(std::lround(c.y())) - psz / 2, psz, psz) &
-                          cv::Rect(0, 0, tw, th);
-      if (pr.width < psz / 2 || pr.height < psz / 2) continue;
-      const cv::Mat pv = tcf.valid(pr);
-      if (cv::countNonZero(pv) < 0.6 * pr.area()) continue;
-      const cv::Mat pd = tcf.data(pr);
-      if (patch_strength(pd, pv) < o.patch_min_structure) continue;
-      ++fix.diag.patches_tried;
-      const int px = int(std::lround(pr.x + shift.x())), py = int(std::lround(pr.y + shift.y()));
-      const cv::Rect sr = cv::Rect(px - search_px, py - search_px, pr.width + 2 * search_px, pr.height + 2 * search_px) &
-                          cv::Rect(0, 0, win_f, win_f);
-      if (sr.width < pr.width + 2 || sr.height < pr.height + 2) continue;
-      cv::Mat s, ov;
-      masked_field_correlation(mff.data(sr), mff.valid(sr), pd, pv, s, ov);
-      PeakInfo pk;
-      if (!find_peak(s, ov, o.min_overlap, 2, pk) || pk.score < o.patch_min_score) continue;
-      src.emplace_back(float(tcf.offset.x + pr.x + (pr.width - 1) / 2.0), float(tcf.offset.y + pr.y + (pr.height - 1) / 2.0));
-      dst.emplace_back(float(sr.x + pk.location.x + (pr.width - 1) / 2.0), float(sr.y + pk.location.y + (pr.height - 1) / 2.0));
+    const int tw = tcf.data.cols, th = tcf.data.rows;
+    // Patch centres on a grid in the image (so all land inside the footprint whatever the heading),
+    // each a north-up square in the orthorectified frame.
+    const int psz = std::max(16, int(std::lround(o.patch_size_rel * short_m / gsd_f)));
+    std::vector<cv::Point2f> src, dst;
+    const int nx = std::max(1, o.patch_grid_x), ny = std::max(1, o.patch_grid_y);
+    for (int gy = 0; gy < ny; ++gy)
+      for (int gx = 0; gx < nx; ++gx) {
+        const auto g = proj.pixel_to_ground_en_m(
+            cv::Point2d(cam.width_px * (gx + 0.5) / nx - 0.5, cam.height_px * (gy + 0.5) / ny - 0.5));
+        if (!g) continue;
+        const Eigen::Vector2d c = of.en_m_to_pixel(*g) - Eigen::Vector2d(tcf.offset.x, tcf.offset.y);
+        const cv::Rect pr = cv::Rect(int(std::lround(c.x())) - psz / 2, int(std::lround(c.y())) - psz / 2, psz, psz) &
+                            cv::Rect(0, 0, tw, th);
+        if (pr.width < psz / 2 || pr.height < psz / 2) continue;
+        const cv::Mat pv = tcf.valid(pr);
+        if (cv::countNonZero(pv) < 0.6 * pr.area()) continue;
+        const cv::Mat pd = tcf.data(pr);
+        if (patch_strength(pd, pv) < o.patch_min_structure) continue;
+        ++f.diag.patches_tried;
+        const int px = int(std::lround(pr.x + shift.x())), py = int(std::lround(pr.y + shift.y()));
+        const cv::Rect sr = cv::Rect(px - search_px, py - search_px, pr.width + 2 * search_px, pr.height + 2 * search_px) &
+                            cv::Rect(0, 0, win_f, win_f);
+        if (sr.width < pr.width + 2 || sr.height < pr.height + 2) continue;
+        cv::Mat s, ov;
+        masked_field_correlation(mff.data(sr), mff.valid(sr), pd, pv, s, ov);
+        PeakInfo pk;
+        if (!find_peak(s, ov, o.min_overlap, 2, pk) || pk.score < o.patch_min_score) continue;
+        src.emplace_back(float(tcf.offset.x + pr.x + (pr.width - 1) / 2.0), float(tcf.offset.y + pr.y + (pr.height - 1) / 2.0));
+        dst.emplace_back(float(sr.x + pk.location.x + (pr.width - 1) / 2.0), float(sr.y + pk.location.y + (pr.height - 1) / 2.0));
+      }
+    f.diag.ms_refine = ms_since(t);
+    if (int(src.size()) < std::max(3, o.min_inliers))
+      return finish(reject(f, NoFixReason::kGeometryRejected,
+                           "only " + std::to_string(src.size()) + " of " + std::to_string(f.diag.patches_tried) +
+                               " patches matched"));
+    const double thr_px = o.ransac_threshold_m > 0 ? o.ransac_threshold_m / gsd_f : 1.5;
+    std::vector<unsigned char> inl;
+    const cv::Mat a = cv::estimateAffinePartial2D(src, dst, inl, cv::RANSAC, thr_px, 2000, 0.999, 10);
+    if (a.empty()) return finish(reject(f, NoFixReason::kGeometryRejected, "no consistent similarity"));
+    Eigen::Matrix<double, 2, 3> A;
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 3; ++c) A(r, c) = a.at<double>(r, c);
+    auto apply = [&](const Eigen::Vector2d& p) -> Eigen::Vector2d { return A.leftCols<2>() * p + A.col(2); };
+    int n = 0;
+    Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
+    for (size_t i = 0; i < src.size(); ++i)
+      if (inl[i]) ++n, centroid += Eigen::Vector2d(src[i].x, src[i].y);
+    f.diag.patches_inliers = n;
+    if (n < o.min_inliers || n < o.min_inlier_fraction * double(src.size()))
+      return finish(reject(f, NoFixReason::kGeometryRejected,
+                           std::to_string(n) + " of " + std::to_string(src.size()) + " patches agree"));
+    centroid /= n;
+    double res2 = 0, spread2 = 0;
+    for (size_t i = 0; i < src.size(); ++i) {
+      if (!inl[i]) continue;
+      const Eigen::Vector2d s(src[i].x, src[i].y), d(dst[i].x, dst[i].y);
+      res2 += (apply(s) - d).squaredNorm();
+      spread2 += (s - centroid).squaredNorm();
     }
-  fix.diag.ms_refine = ms_since(t);
-  if (int(src.size()) < std::max(3, o.min_inliers))
-    return finish(reject(fix, NoFixReason::kGeometryRejected,
-                         "only " + std::to_string(src.size()) + " of " + std::to_string(fix.diag.patches_tried) +
-                             " patches matched"));
-  const double thr_px = o.ransac_threshold_m > 0 ? o.ransac_threshold_m / gsd_f : 1.5;
-  std::vector<unsigned char> inl;
-  const cv::Mat a = cv::estimateAffinePartial2D(src, dst, inl, cv::RANSAC, thr_px, 2000, 0.999, 10);
-  if (a.empty()) return finish(reject(fix, NoFixReason::kGeometryRejected, "no consistent similarity"));
-  Eigen::Matrix<double, 2, 3> A;
-  for (int r = 0; r < 2; ++r)
-    for (int c = 0; c < 3; ++c) A(r, c) = a.at<double>(r, c);
-  auto apply = [&](const Eigen::Vector2d& p) -> Eigen::Vector2d { return A.leftCols<2>() * p + A.col(2); };
-  int n = 0;
-  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
-  for (size_t i = 0; i < src.size(); ++i)
-    if (inl[i]) ++n, centroid += Eigen::Vector2d(src[i].x, src[i].y);
-  fix.diag.patches_inliers = n;
-  if (n < o.min_inliers || n < o.min_inlier_fraction * double(src.size()))
-    return finish(reject(fix, NoFixReason::kGeometryRejected,
-                         std::to_string(n) + " of " + std::to_string(src.size()) + " patches agree"));
-  centroid /= n;
-  double res2 = 0, spread2 = 0;
-  for (size_t i = 0; i < src.size(); ++i) {
-    if (!inl[i]) continue;
-    const Eigen::Vector2d s(src[i].x, src[i].y), d(dst[i].x, dst[i].y);
-    res2 += (apply(s) - d).squaredNorm();
-    spread2 += (s - centroid).squaredNorm();
-  }
-  fix.diag.residual_rms_m = std::sqrt(res2 / n) * gsd_f;
-  fix.diag.inlier_spread_m = std::sqrt(spread2 / n) * gsd_f;
-  fix.diag.rotation_deg = std::atan2(A(1, 0), A(0, 0)) * 180.0 / std::numbers::pi + best.yaw_offset_rad * 180.0 / std::numbers::pi;
-  fix.diag.scale = std::sqrt(std::abs(A.leftCols<2>().determinant()));
-  const double rot_fit_deg = std::atan2(A(1, 0), A(0, 0)) * 180.0 / std::numbers::pi;
-  if (std::abs(rot_fit_deg) > o.max_rotation_deg)
-    return finish(reject(fix, NoFixReason::kGeometryRejected, "rotation " + fmt(rot_fit_deg, 1) + " deg"));
-  if (std::abs(fix.diag.scale - 1.0) > o.max_scale_dev)
-    return finish(reject(fix, NoFixReason::kGeometryRejected, "scale " + fmt(fix.diag.scale, 3)));
-  if (fix.diag.inlier_spread_m < o.min_spread_rel * short_m)
-    return finish(reject(fix, NoFixReason::kGeometryRejected, "inliers bunched (" + fmt(fix.diag.inlier_spread_m, 0) + " m)"));
+    f.diag.residual_rms_m = std::sqrt(res2 / n) * gsd_f;
+    f.diag.inlier_spread_m = std::sqrt(spread2 / n) * gsd_f;
+    f.diag.rotation_deg = std::atan2(A(1, 0), A(0, 0)) * 180.0 / std::numbers::pi + yaw_off_rad * 180.0 / std::numbers::pi;
+    f.diag.scale = std::sqrt(std::abs(A.leftCols<2>().determinant()));
+    const double rot_fit_deg = std::atan2(A(1, 0), A(0, 0)) * 180.0 / std::numbers::pi;
+    rot_fit_seen_deg = rot_fit_deg;
+    if (std::abs(rot_fit_deg) > o.max_rotation_deg)
+      return finish(reject(f, NoFixReason::kGeometryRejected, "rotation " + fmt(rot_fit_deg, 1) + " deg"));
+    if (std::abs(f.diag.scale - 1.0) > o.max_scale_dev)
+      return finish(reject(f, NoFixReason::kGeometryRejected, "scale " + fmt(f.diag.scale, 3)));
+    if (f.diag.inlier_spread_m < o.min_spread_rel * short_m)
+      return finish(reject(f, NoFixReason::kGeometryRejected, "inliers bunched (" + fmt(f.diag.inlier_spread_m, 0) + " m)"));
 
-  const Eigen::Vector2d nadir_w = apply(p0f);
-  fix.position = wf.pixel_to_latlon(nadir_w.x(), nadir_w.y());
-  const double coarse_fine_m = geo::horizontal_error_m(coarse_ll, fix.position);
-  if (coarse_fine_m > 2.5 * gsd_c + 0.06 * half_diag_m)
-    return finish(reject(fix, NoFixReason::kGeometryRejected, "fine and coarse disagree by " + fmt(coarse_fine_m, 0) + " m"));
-  fix.diag.offset_from_prior_m = geo::horizontal_error_m(req.predicted, fix.position);
-  if (fix.diag.offset_from_prior_m > radius + 2 * gsd_c)
-    return finish(reject(fix, NoFixReason::kGeometryRejected, "fix outside the search radius"));
+    const Eigen::Vector2d nadir_w = apply(p0f);
+    f.position = wf.pixel_to_latlon(nadir_w.x(), nadir_w.y());
+    const double coarse_fine_m = geo::horizontal_error_m(coarse_ll, f.position);
+    if (coarse_fine_m > 2.5 * gsd_c + 0.06 * half_diag_m)
+      return finish(reject(f, NoFixReason::kGeometryRejected, "fine and coarse disagree by " + fmt(coarse_fine_m, 0) + " m"));
+    f.diag.offset_from_prior_m = geo::horizontal_error_m(req.predicted, f.position);
+    if (f.diag.offset_from_prior_m > radius + 2 * gsd_c)
+      return finish(reject(f, NoFixReason::kGeometryRejected, "fix outside the search radius"));
 
-  // Translation variance at the nadir from the similarity fit (lever arm from the patch centroid),
-  // inflated for unmodelled correlation between patches, plus registration and map georeference.
-  const double sigma2_px = res2 / std::max(1, 2 * n - 4);
-  const double lever = spread2 > 0 ? (p0f - centroid).squaredNorm() / spread2 : 1.0;
-  const double var_fit_m2 = sigma2_px * (1.0 / n + lever) * gsd_f * gsd_f;
-  const double att_m = req.height_agl_m * std::max(0.0, req.attitude_sigma_rad);
-  const double var = o.cov_inflation * var_fit_m2 + std::pow(o.registration_sigma_px * gsd_f, 2) +
-                     std::pow(o.map_georef_sigma_m, 2) +
-                     att_m * att_m;
-  fix.cov_ne_m2 = Eigen::Matrix2d::Identity() * var;
-  for (size_t i = 0; i < src.size(); ++i) {
-    if (!inl[i]) continue;
-    const auto fpx = proj.ground_en_to_pixel(of.pixel_to_en_m(src[i].x, src[i].y));
-    if (!fpx) continue;
-    fix.frame_px.push_back(*fpx);
-    fix.map_points.push_back(wf.pixel_to_latlon(dst[i].x, dst[i].y));
+    // Translation variance at the nadir from the similarity fit (lever arm from the patch centroid),
+    // inflated for unmodelled correlation between patches, plus registration and map georeference.
+    const double sigma2_px = res2 / std::max(1, 2 * n - 4);
+    const double lever = spread2 > 0 ? (p0f - centroid).squaredNorm() / spread2 : 1.0;
+    const double var_fit_m2 = sigma2_px * (1.0 / n + lever) * gsd_f * gsd_f;
+    const double att_m = req.height_agl_m * std::max(0.0, req.attitude_sigma_rad);
+    const double var = o.cov_inflation * var_fit_m2 + std::pow(o.registration_sigma_px * gsd_f, 2) +
+                       std::pow(o.map_georef_sigma_m, 2) +
+                       att_m * att_m;
+    f.cov_ne_m2 = Eigen::Matrix2d::Identity() * var;
+    for (size_t i = 0; i < src.size(); ++i) {
+      if (!inl[i]) continue;
+      const auto fpx = proj.ground_en_to_pixel(of.pixel_to_en_m(src[i].x, src[i].y));
+      if (!fpx) continue;
+      f.frame_px.push_back(*fpx);
+      f.map_points.push_back(wf.pixel_to_latlon(dst[i].x, dst[i].y));
+    }
+    f.ok = true;
+    f.reason = NoFixReason::kNone;
+    f.detail = std::to_string(n) + "/" + std::to_string(src.size()) + " patches, peak " + fmt(best.peak.score, 3) +
+                 ", uniqueness " + fmt(f.diag.uniqueness, 2);
+    return finish(f);
+  };
+  SatelliteFix out = fine_stage(best.yaw_offset_rad, fix);
+  // The coarse stage may take a heading one step from the best (it stops at the first convincing
+  // peak); the fine fit then measures a rotation beyond its limit. Inside the sweep, that rotation
+  // is the heading to use: once more, orthorectified with it.
+  const double half_sweep_deg = std::abs(yaw_offsets_deg.back()) + 0.5 * o.yaw_step_deg;
+  if (!out.ok && std::isfinite(rot_fit_seen_deg) && std::abs(rot_fit_seen_deg) > o.max_rotation_deg) {
+    const double retry_deg = best.yaw_offset_rad * 180.0 / std::numbers::pi + rot_fit_seen_deg;
+    if (std::abs(retry_deg) <= half_sweep_deg) {
+      ++fix.diag.yaw_hypotheses;
+      out = fine_stage(retry_deg * std::numbers::pi / 180.0, fix);
+    }
   }
-  fix.ok = true;
-  fix.reason = NoFixReason::kNone;
-  fix.detail = std::to_string(n) + "/" + std::to_string(src.size()) + " patches, peak " + fmt(best.peak.score, 3) +
-               ", uniqueness " + fmt(fix.diag.uniqueness, 2);
-  return finish(fix);
+  return out;
+}
+
+std::vector<double> yaw_hypotheses_deg(const CpuMatcherOptions& o, double yaw_sigma_rad) {
+  const double sigma_deg = std::isfinite(yaw_sigma_rad) ? std::abs(yaw_sigma_rad) * 180.0 / std::numbers::pi : 0.0;
+  const double half = std::min(o.max_yaw_sweep_deg, std::max(o.min_yaw_sweep_deg, o.yaw_sweep_sigmas * sigma_deg));
+  std::vector<double> out{0.0};
+  if (!(o.yaw_step_deg > 0)) return out;
+  // One step apart out to min_yaw_sweep_deg, two steps apart beyond: a heading that far off is
+  // found by a hypothesis within one step, and the fine stage's retry takes the rest (fewer
+  // correlations for a wide sweep). A half-width just short of a step (rounding) still gets it.
+  double d = o.yaw_step_deg;
+  while (d <= half + 1e-6) {
+    out.push_back(-d);
+    out.push_back(d);
+    d += d + 1e-6 < o.min_yaw_sweep_deg ? o.yaw_step_deg : 2.0 * o.yaw_step_deg;
+  }
+  return out;
 }
 
 SatelliteFix CpuSatelliteMatcher::match(const MatchRequest& request, const maps::MapSource& map) {

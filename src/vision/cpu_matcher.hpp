@@ -19,9 +19,18 @@ struct CpuMatcherOptions {
   double fine_ratio = 2.0;  // coarse gsd / fine gsd (never finer than the map or the frame)
   double margin_m = 30.0;   // added to 3 sigma
   double max_search_radius_m = 2500.0;
-  // Heading hypotheses around the autopilot yaw, tried in order until one passes the coarse gates
-  // (measured: with 4 deg yaw error, {0, -3, 3} lifts cross-date hits from 74 % to 85 %).
-  std::vector<double> yaw_offsets_deg = {0.0, -3.0, 3.0};
+  // Heading hypotheses around the given yaw, tried in order until one passes the coarse gates: 0,
+  // -step, +step out to min_yaw_sweep_deg, then two steps apart (-9, +9, -15, +15 with the
+  // defaults), out to the larger of min_yaw_sweep_deg and yaw_sweep_sigmas x the request's heading
+  // sigma, never beyond max_yaw_sweep_deg. The structure correlation holds about +-2 deg of
+  // rotation (measured: with 4 deg yaw error, {0, -3, 3} lifts cross-date hits from 74 % to 85 %);
+  // beyond +-3 deg a hypothesis within 3 deg gets the coarse peak and the fine stage, which
+  // measures the rotation, retries at it. 2 sigma, not 3: each heading costs a correlation, and the
+  // rarer larger errors are the re-localization search's (its wide sweep, PipelineConfig).
+  double yaw_step_deg = 3.0;
+  double min_yaw_sweep_deg = 3.0;
+  double yaw_sweep_sigmas = 2.0;
+  double max_yaw_sweep_deg = 15.0;
 
   // Gates (measured on cross-date NAIP; see docs/vision.md).
   double min_frame_structure = 0.05;
@@ -51,6 +60,9 @@ struct CpuMatcherOptions {
   double registration_sigma_px = 1.0;
   double map_georef_sigma_m = 1.5;
 };
+
+// The heading offsets (deg) a request with this heading sigma tries, in order.
+std::vector<double> yaw_hypotheses_deg(const CpuMatcherOptions& o, double yaw_sigma_rad);
 
 class CpuSatelliteMatcher final : public SatelliteMatcher {
  public:

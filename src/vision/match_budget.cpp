@@ -21,8 +21,8 @@ int MatchBudget::available(double t_s) {
   return int(std::floor(tokens_ + 1e-9));
 }
 
-void MatchBudget::spend(int requests) {
-  if (o_.requests_per_s > 0.0) tokens_ = std::max(0.0, tokens_ - std::max(0, requests));
+void MatchBudget::spend(double tokens) {
+  if (o_.requests_per_s > 0.0 && tokens > 0.0) tokens_ = std::max(-std::max(1.0, o_.burst), tokens_ - tokens);
 }
 
 }  // namespace orthonav::vision

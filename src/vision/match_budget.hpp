@@ -1,5 +1,6 @@
 // A bound on the satellite matcher's work: a token bucket over flight time, one token per match
-// request. Over ground where matching keeps failing, the re-localization search would otherwise
+// request of up to three coarse headings (a wider heading sweep is charged for when its result
+// comes back, and may leave the bucket in debt). Over ground where matching keeps failing, the re-localization search would otherwise
 // match every frame in several regions and fall behind real time (issue #11, "cheap failure").
 // Pure and deterministic: the caller passes the frame time.
 #pragma once
@@ -23,7 +24,9 @@ class MatchBudget {
   // Whole requests the budget allows at t_s (refilled since the previous call; a time that does
   // not advance refills nothing). Unbounded: a large number.
   int available(double t_s);
-  void spend(int requests);
+  // Takes `tokens` (requests, or the extra headings a result reports, 1 per 3); the bucket may go
+  // into debt, down to -burst, and then allows nothing until it has refilled.
+  void spend(double tokens);
   const MatchBudgetOptions& options() const { return o_; }
 
  private:

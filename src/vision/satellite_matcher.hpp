@@ -25,6 +25,9 @@ struct MatchRequest {
   // 1-sigma roll/pitch error of the autopilot attitude: shifts the nadir point by height x error,
   // which no image evidence reveals, so it enters the fix covariance.
   double attitude_sigma_rad = 0.005;
+  // 1-sigma error of the given yaw (heading bias and its noise): how wide a heading sweep the
+  // backend tries; 0 = the backend's narrowest sweep.
+  double yaw_sigma_rad = 0.0;
   geo::LatLon predicted;   // predicted aircraft position at t_frame
   Eigen::Matrix2d predicted_cov_ne_m2 = Eigen::Matrix2d::Identity() * 2500.0;  // (north, east) m^2
   // Re-localization: when > 0, search this radius (m) around `predicted` instead of 3 sigma.
@@ -56,6 +59,8 @@ struct MatchDiagnostics {
   double inlier_spread_m = 0.0;   // RMS distance of inlier patches from their centroid
   double residual_rms_m = 0.0;
   double rotation_deg = 0.0;      // fitted rotation (map vs. orthorectified frame)
+  int yaw_hypotheses = 0;         // headings correlated at the coarse level (each costs one correlation)
+  int coarse_window_px = 0, fine_window_px = 0;  // side of the square map windows correlated (work size)
   double scale = 1.0;             // fitted scale (map vs. frame; 1 = height right)
   double offset_from_prior_m = 0.0;
   // Where the coarse stage's best peak put the aircraft, whether or not the gates accepted it: a
