@@ -41,6 +41,14 @@ HeadingRun fly(uint64_t seed, std::optional<double> bias_rad, double heading_eve
   return out;
 }
 
+// The largest horizontal error at or after t_s.
+double worst_after(const RunResult& r, double t_s) {
+  double m = 0.0;
+  for (size_t k = 0; k < r.epochs.size(); ++k)
+    if (r.epochs[k].t_s >= t_s) m = std::max(m, r.horiz_error_m[k]);
+  return m;
+}
+
 }  // namespace
 
 TEST(EskfHeading, BiasNeesOver50RunsLiesInsideIts95PercentBand) {
@@ -74,12 +82,6 @@ TEST(EskfHeading, BiasNeesOver50RunsLiesInsideIts95PercentBand) {
 TEST(EskfHeading, AFiveDegreeBiasIsLearnedAsWellAsNone) {
   // GIVEN the same flight and noise with an AHRS heading bias of 0 and of 5 deg (2.5 sigma of the prior)
   const HeadingRun none = fly(41, 0.0), five = fly(41, 5.0 * kDeg);
-  auto worst_after = [](const RunResult& r, double t_s) {
-    double m = 0.0;
-    for (size_t k = 0; k < r.epochs.size(); ++k)
-      if (r.epochs[k].t_s >= t_s) m = std::max(m, r.horiz_error_m[k]);
-    return m;
-  };
   // (the bias random-walks from its start: the truth is compared at the last epoch)
   const double b_err_none = std::abs(none.r.epochs.back().error(err::kBy.offset));
   const double b_err_five = std::abs(five.r.epochs.back().error(err::kBy.offset));
@@ -102,12 +104,6 @@ TEST(EskfHeading, ATenDegreeBiasIsReanchoredByAgreeingHeadings) {
   // GIVEN an AHRS 10 deg off (5 sigma of the filter's 2 deg prior: a compass-only heading): the
   // matcher's first heading is gated out
   const HeadingRun ten = fly(41, 10.0 * kDeg), none = fly(41, 0.0);
-  auto worst_after = [](const RunResult& r, double t_s) {
-    double m = 0.0;
-    for (size_t k = 0; k < r.epochs.size(); ++k)
-      if (r.epochs[k].t_s >= t_s) m = std::max(m, r.horiz_error_m[k]);
-    return m;
-  };
   const double b_err = std::abs(ten.r.epochs.back().error(err::kBy.offset));
   std::printf("[heading] bias 10 deg: true %.2f, estimate %.2f deg (sigma %.2f), worst position error after 60 s "
               "%.1f m (none: %.1f m); heading fixes fused %u / %u\n",
