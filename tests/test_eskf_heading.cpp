@@ -22,9 +22,10 @@ struct HeadingRun {
 };
 
 // A 240 s flight with turns, climbs and wind: VO, a satellite fix and a matcher heading every 3 s.
-HeadingRun fly(uint64_t seed, std::optional<double> bias_rad, double heading_every_s = 3.0) {
+HeadingRun fly(uint64_t seed, std::optional<double> bias_rad, double heading_every_s = 3.0,
+               const EskfConfig& config = matched_config()) {
   static const Flight f = generate(mixed(240.0));
-  FilterRun fr(f, seed);
+  FilterRun fr(f, seed, config);
   const Eskf& filter = fr.filter;
   RunOptions o;
   o.vo_sigma_m = 0.5;
@@ -104,16 +105,22 @@ TEST(EskfHeading, ATenDegreeBiasIsReanchoredByAgreeingHeadings) {
   // GIVEN an AHRS 10 deg off (5 sigma of the filter's 2 deg prior: a compass-only heading): the
   // matcher's first heading is gated out
   const HeadingRun ten = fly(41, 10.0 * kDeg), none = fly(41, 0.0);
+  EskfConfig no_reanchor = matched_config();
+  no_reanchor.heading.reanchor_window_s = -1.0;
+  const HeadingRun refused = fly(41, 10.0 * kDeg, 3.0, no_reanchor);
   const double b_err = std::abs(ten.r.epochs.back().error(err::kBy.offset));
   std::printf("[heading] bias 10 deg: true %.2f, estimate %.2f deg (sigma %.2f), worst position error after 60 s "
-              "%.1f m (none: %.1f m); heading fixes fused %u / %u\n",
+              "%.1f m (none: %.1f m); heading fixes fused %u / %u (%u without the re-anchor)\n",
               ten.r.epochs.back().ahrs_yaw_bias_rad / kDeg, ten.final_bias_rad / kDeg, ten.final_sigma_rad / kDeg,
-              worst_after(ten.r, 60.0), worst_after(none.r, 60.0), ten.heading_fused, none.heading_fused);
+              worst_after(ten.r, 60.0), worst_after(none.r, 60.0), ten.heading_fused, none.heading_fused,
+              refused.heading_fused);
   // THEN the second, agreeing heading re-anchors the split between heading and bias: the bias is
   // learned to within 3 sigma, every later heading is fused and the position ends as good as with none
   EXPECT_LT(b_err, 3.0 * ten.final_sigma_rad);
   EXPECT_LT(ten.final_sigma_rad, 0.5 * kDeg);
   EXPECT_GE(ten.heading_fused + 2, none.heading_fused);
+  // (without it the gate keeps refusing the matcher until the position fixes turn the bias slowly)
+  EXPECT_LT(refused.heading_fused + 10, ten.heading_fused);
   EXPECT_LT(worst_after(ten.r, 60.0), worst_after(none.r, 60.0) + 2.0);
 }
 

@@ -184,7 +184,9 @@ FusionOutcome Eskf::apply_heading(Core& c, const MeasurementRecord& r, bool firs
   // is — the direction only the matcher observes.
   const double y = lin.y(0), r_used = s.noise_scale * lin.r(0, 0);
   const double nis = y * y / ((lin.h * c.p * lin.h.transpose())(0, 0) + r_used);
-  if (a.aid.gate_enabled && std::isfinite(nis) && nis > thresholds(AidKind::kHeading).gate) {
+  if (!(nis > thresholds(AidKind::kHeading).gate)) {
+    c.heading_rejected_t_s = kNever;  // the matcher agrees again: only consecutive rejections count
+  } else if (a.aid.gate_enabled) {
     const bool agrees = r.t_s - c.heading_rejected_t_s <= a.reanchor_window_s &&
                         std::abs(y - c.heading_rejected_y_rad) <= 3.0 * std::sqrt(r_used + c.heading_rejected_r_rad2);
     if (!agrees) {
