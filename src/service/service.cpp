@@ -807,6 +807,7 @@ void Service::after_step(double now) {
                         {"match_budget_deferred", st.budget_deferred},
                         {"match_budget_capped", st.budget_capped},
                         {"texture_rejected", st.texture_rejected},
+                        {"match_headings", st.yaw_hypotheses},
                         {"keyframes", st.keyframes},
                         {"matches_tried", st.matches_tried},
                         {"matches_dropped", st.matches_dropped},

@@ -59,7 +59,7 @@ struct MatchDiagnostics {
   double inlier_spread_m = 0.0;   // RMS distance of inlier patches from their centroid
   double residual_rms_m = 0.0;
   double rotation_deg = 0.0;      // fitted rotation (map vs. orthorectified frame)
-  int yaw_hypotheses = 0;         // headings correlated at the coarse level (each costs one correlation)
+  int yaw_hypotheses = 0;         // headings tried: coarse correlations, plus one for a fine-stage retry
   int coarse_window_px = 0, fine_window_px = 0;  // side of the square map windows correlated (work size)
   double scale = 1.0;             // fitted scale (map vs. frame; 1 = height right)
   double offset_from_prior_m = 0.0;
