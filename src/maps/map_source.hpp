@@ -3,6 +3,8 @@
 // later, the tile store implement it.
 #pragma once
 
+#include <cstdint>
+
 #include <stdexcept>
 #include <string>
 
@@ -43,6 +45,9 @@ struct MapWindow {
   cv::Mat valid;  // CV_8UC1, 255 where the map has imagery
   WindowRequest request;
   double valid_fraction = 0.0;
+  // Pixels of the stored imagery read (and pre-filtered) to cut this window: the work it cost,
+  // which grows with the stored resolution, not with the window's.
+  std::int64_t source_px_read = 0;
 
   Eigen::Vector2d pixel_to_en_m(double u, double v) const;
   Eigen::Vector2d en_m_to_pixel(const Eigen::Vector2d& en_m) const;

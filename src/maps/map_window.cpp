@@ -74,6 +74,7 @@ MapWindow cut_window(const WindowRequest& req, double source_gsd_m, const cv::Re
       req.gsd_m, source_gsd_m, extent, to_pixels, read_rect);
   w.image = out.bgr;
   w.valid = out.valid;
+  w.source_px_read = out.source_px_read;
   w.valid_fraction = cv::countNonZero(w.valid) / static_cast<double>(width * height);
   return w;
 }
@@ -151,6 +152,7 @@ SourcePixels resample(cv::Size size, const PixelToLatLonFn& pixel_to_latlon, dou
   }
   cv::remap(source, w.bgr, map_xy, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));
   cv::remap(px.valid(inner), w.valid, map_xy, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  w.source_px_read = std::int64_t(read.area());
   return w;
 }
 

@@ -2,6 +2,7 @@
 // in-RAM GeoRaster and the tiled map so both resample the same way.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <vector>
 
@@ -13,6 +14,7 @@ namespace orthonav::maps::detail {
 struct SourcePixels {
   cv::Mat bgr;    // CV_8UC3
   cv::Mat valid;  // CV_8UC1
+  std::int64_t source_px_read = 0;  // from resample(): source pixels read and filtered to make these
 };
 
 using ToPixelsFn = std::function<void(const std::vector<geo::LatLon>&, std::vector<cv::Point2d>&)>;

@@ -168,7 +168,7 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
   std::ofstream out(csv);
   out << "t_s,region_offset_m,search_radius_m,prior_error_m,heading_offset_deg,ok,fused,reason,error_m,sigma_m,"
          "peak,uniqueness,peak_to_sidelobe,inliers,patches,rotation_deg,scale,frame_structure,ms,"
-         "naive_ok,naive_error_m,naive_ms,voted,yaw_hypotheses,coarse_px,fine_px\n";
+         "naive_ok,naive_error_m,naive_ms,voted,yaw_hypotheses,coarse_px,fine_px,source_kpx,frame_kpx,ms_ortho,ms_coarse,ms_refine\n";
   for (const auto& a : p.match_attempts()) {
     const dataset::TruthRecord* rec = dataset::truth_at(truth, a.t_frame_s);
     const bool has_truth = rec != nullptr;
@@ -177,14 +177,15 @@ void write_match_attempts(const pipeline::NavPipeline& p, const std::vector<data
     const double err = has_truth && (a.ok || a.voted) ? geo::distance_m(a.position, tr) : -1.0;
     const auto& d = a.diag;
     const double naive_err = has_truth && a.shadow_ok ? geo::distance_m(a.shadow_position, tr) : -1.0;
-    char line[512];
+    char line[640];
     std::snprintf(line, sizeof line,
-                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f,%d,%.3f,%.1f,%d,%d,%d,%d\n",
+                  "%.6f,%.1f,%.1f,%.2f,%.3f,%d,%d,%s,%.3f,%.3f,%.4f,%.4f,%.2f,%d,%d,%.3f,%.4f,%.4f,%.1f,%d,%.3f,%.1f,%d,%d,%d,%d,%.1f,%.1f,%.1f,%.1f,%.1f\n",
                   a.t_frame_s, a.region_offset_m, d.search_radius_m, prior_err, a.heading_offset_deg, a.ok ? 1 : 0,
                   a.fused ? 1 : 0, vision::to_string(a.reason), err, a.sigma_m, d.peak_score, d.uniqueness,
                   d.peak_to_sidelobe, d.patches_inliers, d.patches_tried, d.rotation_deg, d.scale, d.frame_structure,
                   d.ms_total, a.shadow_run ? (a.shadow_ok ? 1 : 0) : -1, naive_err, a.shadow_ms, a.voted ? 1 : 0,
-                  d.yaw_hypotheses, d.coarse_window_px, d.fine_window_px);
+                  d.yaw_hypotheses, d.coarse_window_px, d.fine_window_px, double(d.source_px_read) / 1e3,
+                  double(d.frame_px) / 1e3, d.ms_ortho, d.ms_coarse, d.ms_refine);
     out << line;
   }
 }
@@ -345,7 +346,7 @@ std::string table_header() {
 
 std::string table_row(const std::string& name, const ReplayReport& r) {
   const auto& s = r.score;
-  char line[512];
+  char line[640];
   if (!r.has_truth) return "| " + name + " | no truth |\n";
   const FixSummary f = r.fixes.value_or(FixSummary{});
   std::snprintf(line, sizeof line,

@@ -127,6 +127,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
   if (!prepare_request(req, cam, why)) return finish(reject(fix, NoFixReason::kBadInput, why));
   const cv::Mat grey = to_grey8(req.image);
   if (grey.empty()) return finish(reject(fix, NoFixReason::kBadInput, "image format not usable"));
+  fix.diag.frame_px = std::int64_t(grey.total());
   const GroundProjector proj0(cam, req.attitude, req.height_agl_m);
   if (!proj0.valid()) return finish(reject(fix, NoFixReason::kBadInput, "camera/attitude/height not usable"));
   const auto fp = proj0.footprint_en_m(8);
@@ -158,6 +159,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
   const int win_c = int(std::ceil((diag_m + 2 * radius) / gsd_c)) + 8;
   fix.diag.coarse_window_px = win_c;
   const maps::MapWindow wc = map.window({req.predicted, gsd_c, 0.0, win_c, win_c});
+  fix.diag.source_px_read += wc.source_px_read;
   if (wc.valid_fraction < o.min_map_valid_fraction)
     return finish(reject(fix, NoFixReason::kNoMapCoverage, "map window " + fmt(100 * wc.valid_fraction, 0) + "% valid"));
   FeatureField mfc;
@@ -249,6 +251,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     const int win_f = int(std::ceil(std::hypot(tcf.data.cols, tcf.data.rows))) + 2 * search_px + 8;
     f.diag.fine_window_px = win_f;
     const maps::MapWindow wf = map.window({coarse_ll, gsd_f, 0.0, win_f, win_f});
+    f.diag.source_px_read += wf.source_px_read;
     FeatureField mff;
     if (!extractor.extract(to_grey8(wf.image), wf.valid, gsd_f, mff, why))
       return finish(reject(f, NoFixReason::kBackendError, "fine window: " + why));

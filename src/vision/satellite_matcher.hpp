@@ -3,6 +3,7 @@
 // frame time with a NE covariance, or "no fix" with a reason, out. Backends share this interface.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -61,6 +62,8 @@ struct MatchDiagnostics {
   double rotation_deg = 0.0;      // fitted rotation (map vs. orthorectified frame)
   int yaw_hypotheses = 0;         // headings tried: coarse correlations, plus one for a fine-stage retry
   int coarse_window_px = 0, fine_window_px = 0;  // side of the square map windows correlated (work size)
+  std::int64_t source_px_read = 0;  // stored map pixels read to cut the windows (work size)
+  std::int64_t frame_px = 0;        // camera pixels orthorectified (work size)
   double scale = 1.0;             // fitted scale (map vs. frame; 1 = height right)
   double offset_from_prior_m = 0.0;
   // Where the coarse stage's best peak put the aircraft, whether or not the gates accepted it: a
