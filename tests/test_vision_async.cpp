@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <chrono>
 #include <set>
 #include <thread>
@@ -267,7 +268,7 @@ TEST(Relocalizer, SkipsRegionsWithoutImagery) {
 }
 
 TEST(MatchBudget, BurstThenSustainedRate) {
-  MatchBudget b({2.4, 9.0});
+  MatchBudget b({.requests_per_s = 2.4, .burst = 9.0});
   EXPECT_EQ(b.available(0.0), 9);  // starts full
   b.spend(9);
   EXPECT_EQ(b.available(0.0), 0);
@@ -287,9 +288,45 @@ TEST(MatchBudget, BurstThenSustainedRate) {
   EXPECT_LE(spent, 9 + int(2.4 * 60.0) + 1);
   EXPECT_GE(spent, int(2.4 * 60.0) - 1);
   // Rate 0: unbounded.
-  MatchBudget off({0.0, 0.0});
+  MatchBudget off({.requests_per_s = 0.0, .burst = 0.0});
   off.spend(1000);
   EXPECT_GT(off.available(0.0), 1000);
+}
+
+// The budget bounds work, not requests: a large or wide match is charged its estimated work, a
+// small one is refunded (#11 cheap failure; the model is MatchBudgetOptions').
+TEST(MatchBudget, SettlesEachMatchOnItsEstimatedWork) {
+  const MatchBudgetOptions o;
+  // The work model: a 3-heading match on a 900 px coarse window and a 400 px fine one, 2 Mpx read...
+  MatchDiagnostics big;
+  big.yaw_hypotheses = 3, big.coarse_window_px = 900, big.fine_window_px = 400, big.source_px_read = 2'000'000;
+  const double big_ms = o.coarse_ms_per_mpx * 3 * 0.81 + o.fine_ms_per_mpx * 0.16 + o.source_ms_per_mpx * 2.0;
+  EXPECT_NEAR(estimated_match_ms(o, big), big_ms, 1e-9);
+  // ...one that stopped before cutting a window costs nothing
+  EXPECT_EQ(estimated_match_ms(o, MatchDiagnostics{}), 0.0);
+  MatchDiagnostics small;
+  small.yaw_hypotheses = 1, small.coarse_window_px = 300, small.fine_window_px = 0, small.source_px_read = 100'000;
+  ASSERT_LT(estimated_match_ms(o, small), 0.25 * o.reference_request_ms);
+  ASSERT_GT(big_ms, 4.0 * o.reference_request_ms);
+  // GIVEN a full bucket, WHEN one request is paid and a large window comes back, THEN the difference
+  // is charged (into debt if need be: nothing is allowed until it has refilled)...
+  MatchBudget b(o);
+  EXPECT_EQ(b.available(0.0), 9);
+  b.spend(1);
+  b.settle(big);
+  EXPECT_EQ(b.available(0.0), int(std::floor(9.0 - big_ms / o.reference_request_ms + 1e-9)));
+  for (int i = 0; i < 3; ++i) b.spend(1), b.settle(big);
+  EXPECT_LT(b.available(0.0), 0);
+  EXPECT_GE(b.available(0.0), -9);  // debt is bounded by one burst
+  // ...and small windows are refunded: over 60 s they get three times the rate's count and more
+  MatchBudget c(o);
+  int requests = 0;
+  for (int i = 0; i < 180; ++i) {
+    const int n = std::min(3, c.available(i / 3.0));
+    for (int k = 0; k < n; ++k) c.spend(1), c.settle(small), ++requests;
+  }
+  EXPECT_GT(requests, 3 * int(2.4 * 60.0));
+  EXPECT_LE(requests, 3 * 180);
 }
 
 // A capped plan keeps the candidates it could not try next in line: the search covers the same

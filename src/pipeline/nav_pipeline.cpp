@@ -183,8 +183,8 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
                                           config_.ahrs_yaw_white_sigma_rad);
   // A search that has failed as many keyframes as it takes to ask the operator, while no matcher
   // heading has confirmed the filter's for heading_confirmed_s, sweeps the heading wide too, at the
-  // dead-reckoned position only (the likeliest region; the sweep costs about two requests more,
-  // charged to the budget). A confirmed heading drifts 0.1 deg/sqrt(s): the search failing then is
+  // dead-reckoned position only (the likeliest region; the budget is charged the sweep's estimated
+  // work, about twice a normal request's). A confirmed heading drifts 0.1 deg/sqrt(s): the search failing then is
   // not the heading's, and the budget is better spent on regions.
   const double since_heading_s =
       frame.t_s - filter_.filter().aid(estimation::eskf::AidKind::kHeading).time_last_fused_s;
@@ -271,9 +271,9 @@ std::optional<vision::SatelliteFix> NavPipeline::vote(const MatchAttempt& a) {
 std::size_t NavPipeline::record_attempt(const RequestMeta& m, const vision::SatelliteFix& fix) {
   stats_.match_ms_total += fix.diag.ms_total;
   stats_.match_ms_max = std::max(stats_.match_ms_max, fix.diag.ms_total);
-  // The request was paid for as up to three headings; a wider sweep pays the rest now.
+  // The request was paid for as one reference request; its estimated work settles the difference.
   stats_.yaw_hypotheses += fix.diag.yaw_hypotheses;
-  budget_.spend(std::max(0, fix.diag.yaw_hypotheses - 3) / 3.0);
+  budget_.settle(fix.diag);
   MatchAttempt a;
   a.t_frame_s = m.t_frame_s;
   a.searched_around = m.searched_around;
