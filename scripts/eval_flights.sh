@@ -9,7 +9,9 @@
 #
 #   scripts/eval_flights.sh [OUT_DIR] [dev|heldout ...]   (default OUT_DIR: build/eval-flights, both sets)
 #
-# SEEDS (default 10) runs per flight, seeds BASE+1..BASE+SEEDS with BASE per flight below; DURATION
+# SEEDS (default 10) runs per flight, seeds BASE+1.. with BASE per flight below (a seed whose route the
+# simulator cannot fly — terrain above the aircraft, no automatic route over the imagery — is replaced by
+# the next, up to 5, and the table says so); DURATION
 # (default 240 s); WORLD_OFF=1 turns the world effects off (the old flat, known-sensor world);
 # ONLY=REGEX runs only the flights whose name matches (to split a set over processes).
 set -euo pipefail
@@ -74,12 +76,14 @@ aggregate() {
 for set in $SETS; do
   mkdir -p "$OUT/$set"
   RUNS=$OUT/$set/runs.tsv
-  rm -f "$RUNS" "$OUT/$set/rows.md"
+  rm -f "$RUNS" "$OUT/$set/rows.md" "$OUT/$set/unflyable.txt"
   for spec in "${FLIGHTS[@]}"; do
     IFS='|' read -r s name base map camera opts <<< "$spec"
     [ "$s" = "$set" ] || continue
     [ -z "${ONLY:-}" ] || [[ "$name" =~ $ONLY ]] || continue
-    for k in $(seq 1 "$SEEDS"); do
+    flown=0 skipped=0
+    for k in $(seq 1 $((SEEDS + 5))); do
+      [ "$flown" -lt "$SEEDS" ] || break
       seed=$((base + k))
       dir=$OUT/$set/$name-$seed
       rm -rf "$dir"
@@ -87,7 +91,11 @@ for set in $SETS; do
       # shellcheck disable=SC2086
       if ! "$BIN" simulate --map "$map" --render-from "$camera" --out "$dir/dataset" --seed "$seed" --duration-s "$DURATION" \
           --season 1 $BLANKS $opts $WORLD > "$dir.sim.log" 2>&1; then
-        echo "$set $name-$seed: simulate failed: $(tail -1 "$dir.sim.log")" >&2
+        # A route the simulator cannot fly (terrain above it, no automatic route over the imagery)
+        # says nothing about the estimator: the next seed replaces it, and the table counts it.
+        echo "$set $name-$seed: simulate failed, replaced by the next seed: $(tail -1 "$dir.sim.log")" >&2
+        skipped=$((skipped + 1))
+        echo "$name" >> "$OUT/$set/unflyable.txt"
         continue
       fi
       if ! "$BIN" replay "$dir/dataset" --out "$dir/report" --table-row "$name-$seed" "$OUT/$set/rows.md" > "$dir.replay.log" 2>&1; then
@@ -108,11 +116,15 @@ for set in $SETS; do
         /realtime factor/ { if (match($0, /factor [0-9.]+x/)) rtf = substr($0, RSTART + 7, RLENGTH - 8) + 0 }
         END { printf "%s\t%s\t%s\t%s\t%s\t%s\t%d\t%d\t%d\t%s\t%s\n", f, w20, md, mx, c1, c2, fx - vt, vt, fl, ra + 0, rtf + 0 }
       ' "$dir.replay.log" >> "$RUNS"
+      flown=$((flown + 1))
       echo "$set $name-$seed: $(tail -1 "$OUT/$set/rows.md")"
     done
   done
   [ -f "$RUNS" ] || continue
   aggregate "$RUNS" > "$OUT/$set/summary.md"
+  if [ -f "$OUT/$set/unflyable.txt" ]; then
+    echo "Seeds the simulator could not fly, each replaced by the next: $(sort "$OUT/$set/unflyable.txt" | uniq -c | awk '{printf "%s%s x%d", (NR > 1 ? ", " : ""), $2, $1}')" >> "$OUT/$set/summary.md"
+  fi
   echo
   echo "## $set (${SEEDS} seeds per flight, ${DURATION} s, world ${WORLD_OFF:+off}${WORLD_OFF:-on})"
   cat "$OUT/$set/summary.md"
