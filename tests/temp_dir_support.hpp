@@ -1,10 +1,11 @@
 // A fresh folder per test under one root per test binary and process, removed when the binary ends
-// (ORTHONAV_KEEP_TEST_FILES=1 keeps them, to look at plots and reports).
+// (ORTHONAV_KEEP_TEST_FILES=1 keeps them, to look at plots and reports; a failed run keeps them too).
 #pragma once
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -21,7 +22,13 @@ class TempCleanup : public ::testing::Environment {
  public:
   explicit TempCleanup(std::filesystem::path root) : root_(std::move(root)) {}
   void TearDown() override {
-    if (!std::getenv("ORTHONAV_KEEP_TEST_FILES")) std::filesystem::remove_all(root_);
+    // A failed test's files stay, for its logs; a passing run leaves nothing behind.
+    if (std::getenv("ORTHONAV_KEEP_TEST_FILES") || !::testing::UnitTest::GetInstance()->Passed()) {
+      std::fprintf(stderr, "test files kept in %s\n", root_.c_str());
+      return;
+    }
+    std::error_code ec;
+    std::filesystem::remove_all(root_, ec);
   }
 
  private:

@@ -17,11 +17,16 @@
 #include "mavlink/frame.hpp"
 #include "mavlink/messages.hpp"
 #include "mavlink/tlog_reader.hpp"
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using namespace orthonav::mavlink;
 
 namespace {
+
+const fs::path kTempRoot = test_support::temp_root("test_cli_link");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
 
 struct CliResult {
   int rc = -1;
@@ -29,9 +34,10 @@ struct CliResult {
 };
 
 CliResult run_cli(const std::string& args) {
-  const fs::path dir = fs::temp_directory_path();
-  const fs::path out = dir / ("orthonav_cli_out_" + std::to_string(::getpid()));
-  const fs::path err = dir / ("orthonav_cli_err_" + std::to_string(::getpid()));
+  const fs::path dir = kTempRoot;
+  fs::create_directories(dir);
+  const fs::path out = dir / "cli.out";
+  const fs::path err = dir / "cli.err";
   const std::string cmd = std::string(ORTHONAV_CLI) + " " + args + " > " + out.string() + " 2> " + err.string();
   CliResult r;
   const int st = std::system(cmd.c_str());
@@ -80,7 +86,7 @@ TEST(CliMavlinkDump, RawCaptureWithGarbageDecodesEveryFrameAndCountsTheRest) {
   hb.autopilot = 8;
   const auto v1 = encode_mavlink1(hb, {5, 1, 191});
   append(bytes, v1->bytes());
-  const fs::path file = fs::temp_directory_path() / ("orthonav_dump_" + std::to_string(::getpid()) + ".bin");
+  const fs::path file = test_support::temp_dir(kTempRoot) / "dump.bin";
   std::ofstream(file, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
 
   const CliResult r = run_cli("mavlink dump " + file.string());
@@ -117,7 +123,7 @@ TEST(CliMavlinkDump, TlogKeepsTimestampsAndCountHonoursLimit) {
     append(bytes, encode(a, {static_cast<uint8_t>(i), 1, 1}).bytes());
     if (i == 4) bytes.insert(bytes.end(), {0xDE, 0xAD});  // junk between records
   }
-  const fs::path file = fs::temp_directory_path() / ("orthonav_dump_" + std::to_string(::getpid()) + ".tlog");
+  const fs::path file = test_support::temp_dir(kTempRoot) / "dump.tlog";
   std::ofstream(file, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
   CliResult r = run_cli("mavlink dump " + file.string());
   ASSERT_EQ(r.rc, 0) << r.err;
@@ -161,7 +167,7 @@ TEST(CliRun, TakesItsOptionsFromAConfigFile) {
   EXPECT_NE(r.err.find("tcp://HOST:PORT"), std::string::npos) << r.err;
   EXPECT_EQ(r.err.find("orthonav.yaml:"), std::string::npos) << "no complaint about the file: " << r.err;
 
-  const fs::path cfg = fs::temp_directory_path() / ("orthonav_cli_cfg_" + std::to_string(::getpid()) + ".yaml");
+  const fs::path cfg = test_support::temp_dir(kTempRoot) / "cli_cfg.yaml";
   std::ofstream(cfg) << "# a short flight with nobody listening\nfc: tcp://127.0.0.1:9\nduration-s: 1\nstatus-every-s: 0\n";
   r = run_cli("run --config " + cfg.string());
   EXPECT_EQ(r.rc, 0) << r.err;

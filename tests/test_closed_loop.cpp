@@ -26,10 +26,15 @@
 #include "replay/replay.hpp"
 
 #include <httplib.h>  // after Eigen (its _res macro)
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 
 namespace {
+
+const fs::path kTempRoot = test_support::temp_root("test_closed_loop");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
 
 const std::string kMap = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
 const std::string kDemoRoute = std::string(ORTHONAV_SOURCE_DIR) + "/data/demo_route.csv";
@@ -47,7 +52,7 @@ struct Flight {
 // Starts the simulated autopilot, then `orthonav run` against it; both finish by themselves.
 Flight fly(const std::string& name, int port, const std::string& sim_args, const std::string& run_args, double seconds) {
   Flight f;
-  f.dir = fs::temp_directory_path() / ("orthonav_closed_loop_" + name + "_" + std::to_string(::getpid()));
+  f.dir = kTempRoot / name;
   fs::remove_all(f.dir);
   fs::create_directories(f.dir);
   const std::string d = f.dir.string();
@@ -250,7 +255,7 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
 // It also gets hot: a temperature trace is written into a fake sysfs thermal folder during the
 // flight, through every level of the S4 table, 20 s of it over 80 C (no map matching).
 TEST(ClosedLoop, NavigatingOnGpsInputCompletesItsRoute) {
-  const fs::path sysfs = fs::temp_directory_path() / ("orthonav_closed_loop_thermal_" + std::to_string(::getpid()));
+  const fs::path sysfs = kTempRoot / "thermal";
   fs::remove_all(sysfs);
   fs::create_directories(sysfs / "thermal_zone0");
   std::ofstream(sysfs / "thermal_zone0" / "type") << "cpu-thermal\n";
@@ -387,7 +392,7 @@ std::pair<double, double> largest_gap_after(const std::vector<GpsRow>& rows, dou
 // starts from the autopilot's position alone). Both times GPS_INPUT comes back within 5 s of the
 // restart and the error stays inside the drift budget.
 TEST(ClosedLoop, KilledWithSigkillTheRestartedServiceResumesWithin5s) {
-  const fs::path dir = fs::temp_directory_path() / ("orthonav_closed_loop_restart_" + std::to_string(::getpid()));
+  const fs::path dir = kTempRoot / "restart";
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string d = dir.string();
@@ -448,7 +453,7 @@ TEST(ClosedLoop, KilledWithSigkillTheRestartedServiceResumesWithin5s) {
 // the autopilot dead-reckons (EKF non-absolute), and its position is the start, at the honest
 // dead-reckoning sigma, which the matcher's search then narrows.
 TEST(ClosedLoop, StartedLateAfterTheJamStartsFromTheAutopilotsDeadReckoning) {
-  const fs::path dir = fs::temp_directory_path() / ("orthonav_closed_loop_late_" + std::to_string(::getpid()));
+  const fs::path dir = kTempRoot / "late";
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string d = dir.string();

@@ -8,12 +8,17 @@
 #include <fstream>
 
 #include "config/config_file.hpp"
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using orthonav::config::apply_config_file;
 using orthonav::config::ConfigFileError;
 
 namespace {
+
+const fs::path kTempRoot = test_support::temp_root("test_config_file");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
 
 struct Options {
   std::string fc, plan, key, passphrase;
@@ -50,7 +55,8 @@ struct Cmd {
 };
 
 fs::path write(const std::string& name, const std::string& text) {
-  const fs::path p = fs::temp_directory_path() / ("orthonav_cfg_" + std::to_string(::getpid()) + "_" + name);
+  fs::create_directories(kTempRoot);
+  const fs::path p = kTempRoot / name;
   std::ofstream(p) << text;
   return p;
 }

@@ -8,11 +8,16 @@
 
 #include "service/lifecycle.hpp"
 #include "service/state_file.hpp"
+#include "temp_dir_support.hpp"
 
 using namespace orthonav::service;
 namespace fs = std::filesystem;
 
 namespace {
+
+const fs::path kTempRoot = test_support::temp_root("test_lifecycle");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
 
 LifeInputs good(double t) {
   LifeInputs in;
@@ -153,7 +158,7 @@ TEST(Lifecycle, LosingTheAutopilotIsWaitFcFromAnyState) {
 
 namespace {
 fs::path temp_file(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("orthonav_state_" + std::to_string(::getpid()));
+  const fs::path d = kTempRoot / "state";
   fs::create_directories(d);
   return d / name;
 }

@@ -13,16 +13,21 @@
 
 #include "geo/geo.hpp"
 #include "maps/geo_raster.hpp"
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using namespace orthonav;
 
 namespace {
 
+const fs::path kTempRoot = test_support::temp_root("test_maps");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
+
 const std::string kFtan = std::string(ORTHONAV_SOURCE_DIR) + "/data/swissimage_ftan/ftan_0p41m.tif";
 
 fs::path temp_dir() {
-  const fs::path d = fs::temp_directory_path() / ("orthonav_maps_" + std::to_string(::getpid()));
+  const fs::path d = kTempRoot / "maps";
   fs::create_directories(d);
   return d;
 }

@@ -31,6 +31,7 @@
 
 // Last: it pulls in <resolv.h>, whose `_res` macro breaks Eigen headers included after it.
 #include <httplib.h>
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using namespace orthonav;
@@ -38,9 +39,13 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
+const fs::path kTempRoot = test_support::temp_root("test_maps_fetch");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
+
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("orthonav_maps_fetch_" + name + "_" + std::to_string(::getpid()));
+  const fs::path d = kTempRoot / name;
   fs::remove_all(d);
   fs::create_directories(d);
   return d;
@@ -220,7 +225,8 @@ tilefetch::FetchOptions fast_options() {
 }
 
 int run_cli(const std::vector<std::string>& args, std::string* output = nullptr, pid_t* pid_out = nullptr, bool wait = true) {
-  const fs::path log = fs::temp_directory_path() / ("orthonav_cli_" + std::to_string(::getpid()) + ".log");
+  fs::create_directories(kTempRoot);
+  const fs::path log = kTempRoot / "cli.log";
   const pid_t pid = fork();
   if (pid == 0) {
     const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);

@@ -19,16 +19,21 @@
 #include "vision/cpu_matcher.hpp"
 #include "maps_test_support.hpp"
 #include "vision_test_support.hpp"
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using namespace orthonav;
 
 namespace {
 
+const fs::path kTempRoot = test_support::temp_root("test_maps_store");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
+
 const std::string& kFtan = maps::mtest::kFtan;
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("orthonav_maps_store_" + name + "_" + std::to_string(::getpid()));
+  const fs::path d = kTempRoot / name;
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

@@ -11,11 +11,16 @@
 
 #include "replay/replay.hpp"
 #include "sim/simulator.hpp"
+#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using namespace orthonav;
 
 namespace {
+
+const fs::path kTempRoot = test_support::temp_root("test_replay");
+[[maybe_unused]] const auto* const kCleanup =
+    ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
 
 const std::string kNaip2012 = std::string(ORTHONAV_SHARED_DIR) + "/data/naip_nd_2009_2020_4dates/m_4709963_se_14_1_20120731.tif";
 
@@ -44,7 +49,7 @@ CommandResult run_cli(const std::string& args) {
 // One small flight shared by the tests in this file (simulated once).
 const fs::path& flight_dir() {
   static const fs::path dir = [] {
-    const fs::path d = fs::temp_directory_path() / ("orthonav_replay_" + std::to_string(::getpid())) / "flight";
+    const fs::path d = kTempRoot / "flight";
     sim::SimConfig cfg;
     cfg.map_path = kNaip2012;
     cfg.seed = 11;
