@@ -374,6 +374,8 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     const double retry_deg = best.yaw_offset_rad * 180.0 / std::numbers::pi + rot_fit_seen_deg;
     if (std::abs(retry_deg) <= half_sweep_deg) {
       ++fix.diag.yaw_hypotheses;
+      // The retry's work adds to the first fine stage's: the budget is charged both windows read.
+      fix.diag.source_px_read = out.diag.source_px_read;
       out = fine_stage(retry_deg * std::numbers::pi / 180.0, fix);
     }
   }
