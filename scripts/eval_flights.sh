@@ -13,10 +13,48 @@
 # simulator cannot fly — terrain above the aircraft, no automatic route over the imagery — is replaced by
 # the next, up to 5, and the table says so); DURATION
 # (default 240 s); WORLD_OFF=1 turns the world effects off (the old flat, known-sensor world);
-# ONLY=REGEX runs only the flights whose name matches (to split a set over processes).
+# ONLY=REGEX runs only the flights whose name matches (to split a set over processes); SEED_FROM=K
+# (default 1) starts at seed BASE+K (to add seeds to a run).
+#
+#   scripts/eval_flights.sh --aggregate RUNS.tsv ...   one table from the runs.tsv of several processes
 set -euo pipefail
 source "$(dirname "$0")/flight_data.sh"
-flight_setup eval_flights build/eval-flights "$@"
+if [ "${1:-}" = "--aggregate" ]; then
+  AGGREGATE_ONLY=1
+  shift
+else
+  flight_setup eval_flights build/eval-flights "$@"
+fi
+# Aggregates runs.tsv (flight, within20 %, median m, max m, calib1 %, calib2 %, direct, voted, false,
+# reanchor max s, RTF) into the per-flight table: median and worst (min or max) over the seeds.
+aggregate() {
+  awk -F'\t' '
+    function med(a, n,   i, j, t) { for (i = 2; i <= n; i++) for (j = i; j > 1 && a[j-1] > a[j]; j--) { t = a[j]; a[j] = a[j-1]; a[j-1] = t }
+                                    return n % 2 ? a[(n+1)/2] : (a[n/2] + a[n/2+1]) / 2 }
+    { f = $1; n[f]++; k = n[f]; if (!(f in seen)) { seen[f] = 1; order[++nf] = f }
+      w20[f, k] = $2; md[f, k] = $3; mx[f, k] = $4; c1[f, k] = $5; c2[f, k] = $6; dir[f] += $7; vot[f] += $8; fal[f] += $9
+      ra[f, k] = $10; rtf[f, k] = $11 }
+    END {
+      print "| flight | seeds | within 20 m median (worst) | median error median (worst) | max error worst | calib 1x / 2x median | fixes direct / voted | false fixes | re-anchor max worst | RTF worst |"
+      print "|---|---|---|---|---|---|---|---|---|---|"
+      for (i = 1; i <= nf; i++) {
+        f = order[i]; m = n[f]
+        wmin = 1e9; mdmax = 0; mxmax = 0; ramax = 0; rtfmin = 1e9
+        for (k = 1; k <= m; k++) { a1[k] = w20[f, k]; a2[k] = md[f, k]; a3[k] = c1[f, k]; a4[k] = c2[f, k]
+          if (w20[f, k] < wmin) wmin = w20[f, k]; if (md[f, k] > mdmax) mdmax = md[f, k]; if (mx[f, k] > mxmax) mxmax = mx[f, k]
+          if (ra[f, k] > ramax) ramax = ra[f, k]; if (rtf[f, k] < rtfmin) rtfmin = rtf[f, k] }
+        printf "| %s | %d | %.1f %% (%.1f %%) | %.1f m (%.1f m) | %.1f m | %.0f / %.0f %% | %d / %d | %d | %.1f s | %.1fx |\n",
+               f, m, med(a1, m), wmin, med(a2, m), mdmax, mxmax, med(a3, m), med(a4, m), dir[f], vot[f], fal[f], ramax, rtfmin
+      }
+    }' "$1"
+}
+
+if [ -n "${AGGREGATE_ONLY:-}" ]; then
+  [ $# -gt 0 ] || { echo "eval_flights --aggregate: give the runs.tsv files" >&2; exit 2; }
+  aggregate <(sort -s -t$'\t' -k1,1 "$@")
+  exit 0
+fi
+
 SETS=${ARGS[*]:-dev heldout}
 SEEDS=${SEEDS:-10}
 DURATION=${DURATION:-240}
@@ -49,30 +87,7 @@ FLIGHTS=(
   "heldout|banepa_300m_20mps|1500|$BANEPA|$BANEPA|--route $ROOT/scripts/flights/banepa_route.csv --altitude-m 300 --speed-mps 20 --ground-elevation-m 1450"
 )
 
-# Aggregates runs.tsv (flight, within20 %, median m, max m, calib1 %, calib2 %, direct, voted, false,
-# reanchor max s, RTF) into the per-flight table: median and worst (min or max) over the seeds.
-aggregate() {
-  awk -F'\t' '
-    function med(a, n,   i, j, t) { for (i = 2; i <= n; i++) for (j = i; j > 1 && a[j-1] > a[j]; j--) { t = a[j]; a[j] = a[j-1]; a[j-1] = t }
-                                    return n % 2 ? a[(n+1)/2] : (a[n/2] + a[n/2+1]) / 2 }
-    { f = $1; n[f]++; k = n[f]; if (!(f in seen)) { seen[f] = 1; order[++nf] = f }
-      w20[f, k] = $2; md[f, k] = $3; mx[f, k] = $4; c1[f, k] = $5; c2[f, k] = $6; dir[f] += $7; vot[f] += $8; fal[f] += $9
-      ra[f, k] = $10; rtf[f, k] = $11 }
-    END {
-      print "| flight | seeds | within 20 m median (worst) | median error median (worst) | max error worst | calib 1x / 2x median | fixes direct / voted | false fixes | re-anchor max worst | RTF worst |"
-      print "|---|---|---|---|---|---|---|---|---|---|"
-      for (i = 1; i <= nf; i++) {
-        f = order[i]; m = n[f]
-        wmin = 1e9; mdmax = 0; mxmax = 0; ramax = 0; rtfmin = 1e9
-        for (k = 1; k <= m; k++) { a1[k] = w20[f, k]; a2[k] = md[f, k]; a3[k] = c1[f, k]; a4[k] = c2[f, k]
-          if (w20[f, k] < wmin) wmin = w20[f, k]; if (md[f, k] > mdmax) mdmax = md[f, k]; if (mx[f, k] > mxmax) mxmax = mx[f, k]
-          if (ra[f, k] > ramax) ramax = ra[f, k]; if (rtf[f, k] < rtfmin) rtfmin = rtf[f, k] }
-        printf "| %s | %d | %.1f %% (%.1f %%) | %.1f m (%.1f m) | %.1f m | %.0f / %.0f %% | %d / %d | %d | %.1f s | %.1fx |\n",
-               f, m, med(a1, m), wmin, med(a2, m), mdmax, mxmax, med(a3, m), med(a4, m), dir[f], vot[f], fal[f], ramax, rtfmin
-      }
-    }' "$1"
-}
-
+SEED_FROM=${SEED_FROM:-1}
 for set in $SETS; do
   mkdir -p "$OUT/$set"
   RUNS=$OUT/$set/runs.tsv
@@ -82,7 +97,7 @@ for set in $SETS; do
     [ "$s" = "$set" ] || continue
     [ -z "${ONLY:-}" ] || [[ "$name" =~ $ONLY ]] || continue
     flown=0 skipped=0
-    for k in $(seq 1 $((SEEDS + 5))); do
+    for k in $(seq "$SEED_FROM" $((SEED_FROM + SEEDS + 4))); do
       [ "$flown" -lt "$SEEDS" ] || break
       seed=$((base + k))
       dir=$OUT/$set/$name-$seed
