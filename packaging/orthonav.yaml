@@ -19,6 +19,7 @@ autopilot-timeout-s: 3
 # --- nav camera and map
 camera: v4l2:/dev/video0
 camera-config: /etc/orthonav/camera.yaml   # intrinsics, mounting, latency (src/camera/camera_config.hpp)
+# sensors: /etc/orthonav/sensors.yaml     # the IMU/AHRS/baro datasheet the filter assumes (data/sensors/mems_default.yaml)
 map: /var/lib/orthonav/mission.mbtiles      # `orthonav maps fetch` / `maps import`
 # plan: /var/lib/orthonav/mission.plan      # corridor preloaded into RAM (default: the store's own)
 preload-buffer-m: 2000

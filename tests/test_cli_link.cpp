@@ -201,3 +201,21 @@ TEST(CliRun, RunsWithoutAnAutopilotAndStopsCleanlyAfterItsDuration) {
   EXPECT_GE(fc["gps_input"]["no_estimate"].get<int>(), 10);  // no start position yet: nothing sent
   EXPECT_NE(r.err.find("cannot connect to 127.0.0.1:9"), std::string::npos) << r.err;
 }
+
+// A sensor datasheet: the bundled one runs; a wrong one stops run and replay before they start, with
+// the file's line and what to change.
+TEST(CliRun, TakesASensorDatasheet) {
+  const std::string bundled = std::string(ORTHONAV_SOURCE_DIR) + "/data/sensors/mems_default.yaml";
+  CliResult r = run_cli("run --fc tcp://127.0.0.1:9 --duration-s 0.5 --status-every-s 0 --sensors " + bundled);
+  EXPECT_EQ(r.rc, 0) << r.err;
+
+  const fs::path dir = test_support::temp_dir(kTempRoot);
+  const fs::path bad = dir / "sensors.yaml";
+  std::ofstream(bad) << "imu:\n  gyro_noise_density_radps_per_rthz: 1e-4\nahrs:\n  heading_sigma_deg: 3\n";
+  r = run_cli("run --fc tcp://127.0.0.1:9 --duration-s 0.5 --sensors " + bad.string());
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find(bad.string() + ":4:3: unknown key 'heading_sigma_deg' in ahrs"), std::string::npos) << r.err;
+  r = run_cli("replay " + dir.string() + " --sensors " + bad.string());
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find(bad.string() + ":4:3: unknown key"), std::string::npos) << r.err;
+}

@@ -4,10 +4,12 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
 #include "config/config_file.hpp"
+#include "config/sensor_file.hpp"
 #include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
@@ -160,5 +162,90 @@ TEST(ConfigFile, AMissingFileIsAClearError) {
     FAIL();
   } catch (const ConfigFileError& e) {
     EXPECT_STREQ(e.what(), "/no/such/orthonav.yaml: no such config file");
+  }
+}
+
+// ---- The sensor datasheet file (--sensors) ----------------------------------------------------
+
+namespace {
+
+using orthonav::config::load_sensor_datasheet;
+using orthonav::config::SensorDatasheet;
+
+const std::string kBundledSensors = std::string(ORTHONAV_SOURCE_DIR) + "/data/sensors/mems_default.yaml";
+
+// The error for a datasheet `text`, after the file name, or "" when it loaded.
+std::string sensor_error_of(const std::string& text) {
+  const auto p = write("sensors.yaml", text);
+  try {
+    load_sensor_datasheet(p.string());
+  } catch (const ConfigFileError& e) {
+    const std::string what = e.what();
+    EXPECT_EQ(what.rfind(p.string(), 0), 0u) << what;
+    return what.substr(p.string().size());
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(SensorDatasheet, TheBundledFileHoldsTheBuiltInValues) {
+  // GIVEN the example datasheet shipped with the repository
+  const SensorDatasheet file = load_sensor_datasheet(kBundledSensors);
+  const SensorDatasheet built_in;
+  // THEN every value is the filter's built-in one (to the file's 4-5 digits), so the file documents them
+  auto near = [](double a, double b) { return std::abs(a - b) <= 2e-4 * std::abs(b); };
+  EXPECT_TRUE(near(file.imu.accel_noise_density_mps2_per_rthz, built_in.imu.accel_noise_density_mps2_per_rthz));
+  EXPECT_TRUE(near(file.imu.gyro_noise_density_radps_per_rthz, built_in.imu.gyro_noise_density_radps_per_rthz));
+  EXPECT_TRUE(near(file.imu.accel_bias_random_walk_mps2_per_rts, built_in.imu.accel_bias_random_walk_mps2_per_rts));
+  EXPECT_TRUE(near(file.imu.gyro_bias_random_walk_radps_per_rts, built_in.imu.gyro_bias_random_walk_radps_per_rts));
+  EXPECT_TRUE(near(file.imu.accel_bias_initial_sigma_mps2, built_in.imu.accel_bias_initial_sigma_mps2));
+  EXPECT_TRUE(near(file.imu.gyro_bias_initial_sigma_radps, built_in.imu.gyro_bias_initial_sigma_radps));
+  EXPECT_TRUE(near(file.roll_pitch_sigma_rad, built_in.roll_pitch_sigma_rad));
+  EXPECT_TRUE(near(file.heading_bias.initial_sigma_rad, built_in.heading_bias.initial_sigma_rad));
+  EXPECT_TRUE(near(file.heading_bias.random_walk_rad_per_rts, built_in.heading_bias.random_walk_rad_per_rts));
+  EXPECT_TRUE(near(file.baro_sigma_m, built_in.baro_sigma_m));
+}
+
+TEST(SensorDatasheet, GivenKeysLandInTheFilterTheOthersKeepTheirDefault) {
+  // GIVEN a datasheet for a worse compass and a better gyro
+  const auto p = write("s.yaml", "ahrs:\n  heading_bias_initial_sigma_deg: 5\nimu:\n  gyro_noise_density_radps_per_rthz: 5e-5\n");
+  const SensorDatasheet s = load_sensor_datasheet(p.string());
+  // WHEN it is put into a filter configuration
+  orthonav::estimation::eskf::EskfConfig e;
+  const orthonav::estimation::eskf::EskfConfig before = e;
+  orthonav::estimation::apply(s, e);
+  // THEN the given values are there, in SI units, and nothing else changed
+  EXPECT_NEAR(e.heading_bias.initial_sigma_rad, 5.0 * M_PI / 180.0, 1e-12);
+  EXPECT_DOUBLE_EQ(e.imu.gyro_noise_density_radps_per_rthz, 5e-5);
+  EXPECT_DOUBLE_EQ(e.imu.accel_noise_density_mps2_per_rthz, before.imu.accel_noise_density_mps2_per_rthz);
+  EXPECT_DOUBLE_EQ(e.heading_bias.random_walk_rad_per_rts, before.heading_bias.random_walk_rad_per_rts);
+  EXPECT_DOUBLE_EQ(e.attitude.sigma_roll_pitch_rad, before.attitude.sigma_roll_pitch_rad);
+  EXPECT_DOUBLE_EQ(e.altitude.sigma_m, before.altitude.sigma_m);
+  EXPECT_DOUBLE_EQ(e.attitude.sigma_yaw_rad, before.attitude.sigma_yaw_rad);
+  // An empty file is the built-in datasheet.
+  EXPECT_EQ(sensor_error_of("# nothing\n"), "");
+}
+
+TEST(SensorDatasheet, EveryMistakeNamesItsPlaceAndWhatToChange) {
+  EXPECT_NE(sensor_error_of("imu:\n  gyro_noise: 1e-4\n").find(":2:3: unknown key 'gyro_noise' in imu (keys: "),
+            std::string::npos);
+  EXPECT_NE(sensor_error_of("camera:\n  fx: 800\n").find(":1:1: unknown section 'camera'"), std::string::npos);
+  EXPECT_NE(sensor_error_of("baro:\n  sigma_m: fast\n").find(":2:12: baro.sigma_m must be a number"), std::string::npos);
+  EXPECT_NE(sensor_error_of("baro:\n  sigma_m: [1, 2]\n").find("baro.sigma_m must be a number"), std::string::npos);
+  // A degree value given in radians (or the reverse) is caught by the key's range.
+  const std::string unit = sensor_error_of("ahrs:\n  heading_bias_initial_sigma_deg: 0.001\n");
+  EXPECT_NE(unit.find(":2:35: ahrs.heading_bias_initial_sigma_deg = 0.001 is outside"), std::string::npos) << unit;
+  EXPECT_NE(unit.find("check the unit"), std::string::npos);
+  EXPECT_NE(sensor_error_of("imu:\n  accel_bias_initial_sigma_mps2: -1\n").find("is outside"), std::string::npos);
+  EXPECT_NE(sensor_error_of("imu:\n  accel_bias_initial_sigma_mps2: .nan\n").find("is outside"), std::string::npos);
+  EXPECT_NE(sensor_error_of("imu: 3\n").find("section 'imu' must map keys to numbers"), std::string::npos);
+  EXPECT_NE(sensor_error_of("- 1\n- 2\n").find("expected the sections imu, ahrs and baro"), std::string::npos);
+  EXPECT_NE(sensor_error_of("imu: {a: 1\n").find("not valid YAML"), std::string::npos);
+  try {
+    load_sensor_datasheet((kTempRoot / "absent.yaml").string());
+    ADD_FAILURE() << "a missing file must throw";
+  } catch (const ConfigFileError& e) {
+    EXPECT_NE(std::string(e.what()).find("no such sensor datasheet file"), std::string::npos);
   }
 }

@@ -17,6 +17,7 @@
 
 #include "commands.hpp"
 #include "config/config_file.hpp"
+#include "config/sensor_file.hpp"
 #include "fc/clock.hpp"
 #include "link/connection.hpp"
 #include "link/link.hpp"
@@ -205,7 +206,7 @@ int dump_live(const DumpOptions& o, mavlink::SignatureVerifier* verifier) {
 // Every option of `orthonav run`, registered on `run` and on `doctor` (which checks the same set-up).
 struct RunOptions {
   service::ServiceConfig cfg;
-  std::string init, key_hex, passphrase, estimator = "full", config_file;
+  std::string init, key_hex, passphrase, estimator = "full", config_file, sensors;
   bool no_streams = false;
   int sysid = 0, compid = 191, ap_sysid = 0, gps_id = 0, link_id = 0, rt = 10;
   std::optional<config::AppliedConfig> applied;
@@ -218,6 +219,7 @@ struct RunOptions {
     service::ServiceConfig c = cfg;
     c.imu_only = estimator == "dr";
     if (!init.empty()) c.init = parse_init(init);
+    if (!sensors.empty()) c.sensors = config::load_sensor_datasheet(sensors);
     c.fc.sysid = static_cast<uint8_t>(sysid);
     c.fc.compid = static_cast<uint8_t>(compid);
     c.fc.autopilot_sysid = static_cast<uint8_t>(ap_sysid);
@@ -252,6 +254,10 @@ std::shared_ptr<RunOptions> add_run_options(CLI::App* cmd) {
   cmd->add_option("--camera-config", o->cfg.camera_config,
                   "camera YAML (OpenCV calibration keys, camera_to_body_rpy_deg, latency_s, time_offset_s, rate_hz); "
                   "default: the simulator's 960x720 60 deg camera");
+  cmd->add_option("--sensors", o->sensors,
+                  "sensor datasheet YAML the filter assumes (IMU noise and biases, AHRS attitude and heading bias, baro); "
+                  "default: data/sensors/mems_default.yaml's values")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--map", o->cfg.map, "imagery to match against: an .mbtiles store (orthonav maps fetch/import) or any GDAL raster");
   cmd->add_option("--plan", o->cfg.plan, "flight plan whose corridor is preloaded into RAM (default: the store's own corridor)")
       ->check(CLI::ExistingFile);

@@ -9,6 +9,7 @@
 #include <map>
 #include <sstream>
 
+#include "config/sensor_file.hpp"
 #include "dataset/dataset.hpp"
 #include "maps/geo_raster.hpp"
 #include "replay/replay.hpp"
@@ -211,13 +212,17 @@ void add_replay(CLI::App& app, Action& action) {
   cmd->add_option("--estimator", opts->estimator, "full (ESKF + VO + satellite matching) or dr (IMU baseline)")
       ->transform(CLI::CheckedTransformer(std::map<std::string, replay::EstimatorKind>{
           {"full", replay::EstimatorKind::kFull}, {"dr", replay::EstimatorKind::kDeadReckoning}}));
+  auto sensors = std::make_shared<std::string>();
+  cmd->add_option("--sensors", *sensors, "sensor datasheet YAML the filter assumes (default: data/sensors/mems_default.yaml's values)")
+      ->check(CLI::ExistingFile);
   cmd->add_flag("--compare-naive", opts->compare_naive,
                 "also run the naive SIFT matcher on each keyframe (never fused) and compare hit rate, false fixes, time");
   auto row_args = std::make_shared<std::vector<std::string>>();
   cmd->add_option("--table-row", *row_args, "NAME FILE: append this flight's markdown summary row to FILE")
       ->expected(2);
-  cmd->callback([&action, dir, out, opts, row_args] {
-    action = [dir, out, opts, row_args] {
+  cmd->callback([&action, dir, out, opts, row_args, sensors] {
+    action = [dir, out, opts, row_args, sensors] {
+      if (!sensors->empty()) opts->sensors = config::load_sensor_datasheet(*sensors);
       const fs::path out_dir = out->empty() ? fs::path(*dir) / "replay" : fs::path(*out);
       const replay::ReplayReport report = replay::replay_dataset(*dir, out_dir, *opts);
       print_report(report);

@@ -51,8 +51,10 @@ score::Estimate to_record(const estimation::NavEstimate& e) {
 
 std::unique_ptr<pipeline::NavPipeline> make_pipeline(const dataset::Dataset& ds,
                                                      std::shared_ptr<const maps::MapSource> map, bool compare_naive,
-                                                     std::shared_ptr<const maps::Dem> dem) {
+                                                     std::shared_ptr<const maps::Dem> dem,
+                                                     const std::optional<estimation::SensorDatasheet>& sensors) {
   pipeline::PipelineConfig cfg;
+  if (sensors) estimation::apply(*sensors, cfg.eskf);
   cfg.camera = ds.flight.camera;
   cfg.ground_elevation_m = ds.flight.ground_elevation_m;
   cfg.dem = std::move(dem);
@@ -280,7 +282,7 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   std::unique_ptr<pipeline::NavPipeline> nav;
   std::unique_ptr<pipeline::Navigator> baseline;
   if (options.estimator == EstimatorKind::kFull) {
-    nav = make_pipeline(ds, map, options.compare_naive, dem);
+    nav = make_pipeline(ds, map, options.compare_naive, dem, options.sensors);
   } else {
     baseline = std::make_unique<pipeline::FilterNavigator>(std::make_unique<estimation::DeadReckoningEstimator>());
   }

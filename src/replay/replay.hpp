@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "dataset/dataset.hpp"
+#include "estimation/sensor_datasheet.hpp"
 #include "maps/dem.hpp"
 #include "maps/map_source.hpp"
 #include "pipeline/nav_pipeline.hpp"
@@ -38,6 +39,7 @@ struct ReplayOptions {
   std::string title;          // report title (attribution appended by callers)
   EstimatorKind estimator = EstimatorKind::kFull;
   bool compare_naive = false; // also run the naive SIFT matcher on each normal keyframe (not fused)
+  std::optional<estimation::SensorDatasheet> sensors;  // --sensors; none: the built-in datasheet
 };
 
 // The naive baseline against the real matcher on the same keyframes (same requests).
@@ -91,7 +93,8 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
 std::unique_ptr<pipeline::NavPipeline> make_pipeline(const dataset::Dataset& dataset,
                                                      std::shared_ptr<const maps::MapSource> map,
                                                      bool compare_naive = false,
-                                                     std::shared_ptr<const maps::Dem> dem = nullptr);
+                                                     std::shared_ptr<const maps::Dem> dem = nullptr,
+                                                     const std::optional<estimation::SensorDatasheet>& sensors = std::nullopt);
 
 // One markdown table row of a report (scripts/vision_flights.sh collects them), and its header.
 std::string table_header();

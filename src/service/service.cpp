@@ -92,6 +92,7 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
   pc.camera = camera_cfg_.model;
   pc.ground_elevation_m = cfg_.ground_elevation_m;
   pc.async_matching = true;
+  if (cfg_.sensors) estimation::apply(*cfg_.sensors, pc.eskf);
   pc.eskf.output.max_input_age_s = cfg_.max_input_age_s;
   pc.eskf.history_s = 3.0;  // a fix may take this long from exposure to the filter (queue + match)
   if (!cfg_.imu_only && !cfg_.dem.empty()) {

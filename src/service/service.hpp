@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "camera/capture.hpp"
+#include "estimation/sensor_datasheet.hpp"
 #include "fc/fc_link.hpp"
 #include "geo/geo.hpp"
 #include "pipeline/nav_pipeline.hpp"
@@ -53,6 +54,7 @@ struct ServiceConfig {
   bool imu_only = false;               // --estimator dr: the same filter on IMU, attitude and baro only
   std::string camera;                  // --camera SRC (camera/frame_source.hpp); "" none
   std::string camera_config;           // --camera-config FILE; "" = the simulator's camera
+  std::optional<estimation::SensorDatasheet> sensors;  // --sensors FILE; none: the built-in datasheet
   std::string ai_camera_config;        // --ai-camera-config FILE: the gimballed AI camera's intrinsics (S6); "" none
   std::string map;                     // --map: imagery to match against (.mbtiles store or GDAL raster); "" none
   std::string plan;                    // --plan: flight plan whose corridor is preloaded; "" = the store's own

@@ -1,0 +1,18 @@
+# orthonav sensor datasheet (orthonav run/replay --sensors FILE): the noise the filter assumes.
+# These are the built-in values (a consumer MEMS IMU of the ICM-42688-P / BMI088 class after the
+# autopilot's calibration, a compass-based AHRS without GPS, a barometer); copy this file and put
+# your sensors' datasheet values in it. Keys left out keep the built-in value. Units are in the
+# key names; docs/estimation.md says what each one does in the filter.
+imu:
+  accel_noise_density_mps2_per_rthz: 1.5e-3    # velocity random walk
+  gyro_noise_density_radps_per_rthz: 1.0e-4    # angle random walk
+  accel_bias_random_walk_mps2_per_rts: 1.0e-4
+  gyro_bias_random_walk_radps_per_rts: 3.0e-6
+  accel_bias_initial_sigma_mps2: 0.10          # turn-on bias left after calibration (10 mg)
+  gyro_bias_initial_sigma_radps: 1.0e-3        # 0.06 deg/s
+ahrs:
+  roll_pitch_sigma_deg: 0.5                    # the autopilot's reported roll and pitch
+  heading_bias_initial_sigma_deg: 2.0054       # its heading error at start (0.035 rad)
+  heading_bias_random_walk_deg_per_rts: 0.0974 # and how fast it wanders (0.0017 rad/sqrt(s))
+baro:
+  sigma_m: 1.0                                 # per sample (its slow drift is floored separately)
