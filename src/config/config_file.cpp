@@ -9,6 +9,8 @@
 #include <map>
 #include <set>
 
+#include "config/yaml_file.hpp"
+
 namespace orthonav::config {
 
 ConfigFileError::ConfigFileError(const std::string& f, int l, int c, const std::string& message)
@@ -51,21 +53,30 @@ std::string suggestion(const std::string& key, const std::vector<std::string>& n
 
 }  // namespace
 
-AppliedConfig apply_config_file(CLI::App& cmd, const std::string& path, const std::vector<std::string>& skip_list) {
-  const std::set<std::string> skip(skip_list.begin(), skip_list.end());
-  auto fail = [&](const YAML::Mark& m, const std::string& msg) -> ConfigFileError {
-    return ConfigFileError(path, m.line + 1, m.column + 1, msg);
-  };
+namespace detail {
+
+ConfigFileError error_at(const std::string& path, const YAML::Mark& m, const std::string& message) {
+  return ConfigFileError(path, m.line + 1, m.column + 1, message);
+}
+
+YAML::Node load_yaml(const std::string& path, const std::string& what) {
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw ConfigFileError(path, 0, 0, "no such config file");
-  YAML::Node root;
+  if (!std::filesystem::is_regular_file(path, ec)) throw ConfigFileError(path, 0, 0, "no such " + what);
   try {
-    root = YAML::LoadFile(path);
+    return YAML::LoadFile(path);
   } catch (const YAML::ParserException& e) {
-    throw fail(e.mark, "not valid YAML: " + e.msg);
+    throw error_at(path, e.mark, "not valid YAML: " + e.msg);
   } catch (const YAML::Exception& e) {
     throw ConfigFileError(path, 0, 0, std::string("cannot read: ") + e.what());
   }
+}
+
+}  // namespace detail
+
+AppliedConfig apply_config_file(CLI::App& cmd, const std::string& path, const std::vector<std::string>& skip_list) {
+  const std::set<std::string> skip(skip_list.begin(), skip_list.end());
+  auto fail = [&](const YAML::Mark& m, const std::string& msg) { return detail::error_at(path, m, msg); };
+  const YAML::Node root = detail::load_yaml(path, "config file");
   AppliedConfig out;
   if (root.IsNull()) return out;  // an empty file (or only comments) sets nothing
   if (!root.IsMap()) throw fail(root.Mark(), "expected a mapping of option names to values (e.g. 'fc: tcp://127.0.0.1:5760')");

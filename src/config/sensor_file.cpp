@@ -3,12 +3,11 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
-#include <filesystem>
 #include <functional>
 #include <map>
 #include <numbers>
 
-#include "config/config_file.hpp"
+#include "config/yaml_file.hpp"
 
 namespace orthonav::config {
 
@@ -53,17 +52,8 @@ std::string keys_of(const Section& s) {
 }  // namespace
 
 SensorDatasheet load_sensor_datasheet(const std::string& path, const SensorDatasheet& defaults) {
-  auto fail = [&](const YAML::Mark& m, const std::string& msg) { return ConfigFileError(path, m.line + 1, m.column + 1, msg); };
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw ConfigFileError(path, 0, 0, "no such sensor datasheet file");
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::ParserException& e) {
-    throw fail(e.mark, "not valid YAML: " + e.msg);
-  } catch (const YAML::Exception& e) {
-    throw ConfigFileError(path, 0, 0, std::string("cannot read: ") + e.what());
-  }
+  auto fail = [&](const YAML::Mark& m, const std::string& msg) { return detail::error_at(path, m, msg); };
+  const YAML::Node root = detail::load_yaml(path, "sensor datasheet file");
   SensorDatasheet out = defaults;
   if (root.IsNull()) return out;
   if (!root.IsMap()) throw fail(root.Mark(), "expected the sections imu, ahrs and baro");
