@@ -96,7 +96,7 @@ for set in $SETS; do
     IFS='|' read -r s name base map camera opts <<< "$spec"
     [ "$s" = "$set" ] || continue
     [ -z "${ONLY:-}" ] || [[ "$name" =~ $ONLY ]] || continue
-    flown=0 skipped=0
+    flown=0
     for k in $(seq "$SEED_FROM" $((SEED_FROM + SEEDS + 4))); do
       [ "$flown" -lt "$SEEDS" ] || break
       seed=$((base + k))
@@ -109,7 +109,6 @@ for set in $SETS; do
         # A route the simulator cannot fly (terrain above it, no automatic route over the imagery)
         # says nothing about the estimator: the next seed replaces it, and the table counts it.
         echo "$set $name-$seed: simulate failed, replaced by the next seed: $(tail -1 "$dir.sim.log")" >&2
-        skipped=$((skipped + 1))
         echo "$name" >> "$OUT/$set/unflyable.txt"
         continue
       fi

@@ -28,10 +28,10 @@
 #include "maps/tiled_map.hpp"
 #include "tilefetch/tile_fetcher.hpp"
 #include "maps_test_support.hpp"
+#include "temp_dir_support.hpp"
 
 // Last: it pulls in <resolv.h>, whose `_res` macro breaks Eigen headers included after it.
 #include <httplib.h>
-#include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
 using namespace orthonav;
@@ -42,7 +42,6 @@ namespace {
 const fs::path kTempRoot = test_support::temp_root("test_maps_fetch");
 [[maybe_unused]] const auto* const kCleanup =
     ::testing::AddGlobalTestEnvironment(new test_support::TempCleanup(kTempRoot));
-
 
 fs::path temp_dir(const std::string& name) {
   const fs::path d = kTempRoot / name;
