@@ -1,7 +1,7 @@
 // Satellite matcher on real multi-date imagery: NAIP farmland years apart (camera rendered from one
 // year, matched against another), LEVIR-CD cross-time pairs, same-epoch sanity, unrelated imagery and
-// wrong priors (no fix may be accepted), bad input. Thresholds sit below what was measured
-// (docs/vision.md), so a regression shows while run-to-run noise does not.
+// wrong priors (no fix may be accepted), relief inside the frame, bad input. Thresholds sit below
+// what was measured (docs/vision.md), so a regression shows while run-to-run noise does not.
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
@@ -117,6 +117,46 @@ TEST(SatelliteMatcher, HeadingSweepFollowsTheHeadingSigma) {
   EXPECT_GE(wide.hit_rate(), 0.75);
   EXPECT_EQ(wide.false_fixes, 0);
   for (double e : rot_err_deg) EXPECT_LT(std::abs(e), 1.5);
+}
+
+// Relief inside the frame (hills of +-30 % of the height above ground, 1.6 km apart): orthorectified
+// on the flat plane under the prediction, the frame no longer lies on the orthophoto; given the
+// terrain around the prediction (as from a DEM), it is placed as the map was made.
+TEST(SatelliteMatcher, OrthorectifiesOntoTheGivenTerrain) {
+  CpuSatelliteMatcher m;
+  const auto cam = test_camera();
+  std::mt19937 rng(31);
+  RateCounter flat, terrain;
+  for (int i = 0; i < 8; ++i) {
+    TrialOptions to;
+    to.height_error_rel = 0.0;
+    Trial t = make_trial(naip(2016), cam, rng, to);
+    const double h = t.request.height_agl_m;
+    // Terrain height (m) at (east, north) metres from the truth's nadir; zero under the nadir.
+    const double amp = 0.3 * h, k = 2 * M_PI / 1600.0, e0 = 400.0 * (i % 3), n0 = 250.0 * (i % 4);
+    auto ground_m = [=](double e, double n) {
+      return amp * (std::sin(k * (e + e0)) * std::cos(k * (n + n0)) - std::sin(k * e0) * std::cos(k * n0));
+    };
+    const HeightBelow below_truth = [=](const Eigen::Vector2d& en) { return h - ground_m(en.x(), en.y()); };
+    const cv::Mat img = render_view(naip(2016), cam, {t.truth, t.request.attitude, h, below_truth});
+    ASSERT_FALSE(img.empty());
+    t.request.image = img;
+    t.request.attitude.yaw += geo::deg2rad(1.0 * (i % 3 - 1));  // the autopilot heading error
+    flat.add(m.match(t.request, naip(2016)), t.truth, 20.0);
+    // The DEM around the prediction (which is off the truth by the prior error).
+    const geo::LocalFrame lf({t.truth.lat_deg, t.truth.lon_deg, 0.0});
+    const Eigen::Vector3d p = lf.to_ned({t.request.predicted.lat_deg, t.request.predicted.lon_deg, 0.0});
+    const Eigen::Vector2d pred_en(p.y(), p.x());
+    t.request.height_agl_m = below_truth(pred_en);
+    t.request.height_below = [=](const Eigen::Vector2d& en) { return below_truth(en + pred_en); };
+    terrain.add(m.match(t.request, naip(2016)), t.truth, 20.0);
+  }
+  report("hills +-30 % of AGL, flat ground", flat);
+  report("hills +-30 % of AGL, given terrain", terrain);
+  EXPECT_EQ(terrain.false_fixes, 0);
+  EXPECT_GE(terrain.hits, 7);
+  EXPECT_LE(terrain.median_error(), 5.0);
+  EXPECT_GE(terrain.hits, flat.hits + 2);
 }
 
 TEST(SatelliteMatcher, WrongPriorNeverFixes) {

@@ -1,6 +1,6 @@
 // Nadir visual odometry against truth on synthetic flights rendered from the bundled Ftan orthophoto
 // (flat ground, lens distortion, banked turns, attitude/height noise), graceful degradation on
-// low-texture and blank frames, bad input. Also the flat-ground camera geometry it rests on.
+// low-texture and blank frames, bad input, relief inside the frame. Also the camera geometry it rests on.
 #include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>
@@ -130,6 +130,97 @@ TEST(GroundProjector, PixelGroundRoundTripWithDistortionAndTilt) {
   EXPECT_FALSE(GroundProjector(cam, {0, 0, 0}, -3.0).valid());
   EXPECT_FALSE(GroundProjector(geo::CameraModel{}, {0, 0, 0}, 100.0).valid());
   EXPECT_FALSE(GroundProjector(cam, {std::nan(""), 0, 0}, 100.0).valid());
+}
+
+// Relief displacement, hand-computed: a level camera 300 m above its nadir sees a point 100 m east
+// that stands on a ridge 100 m high (200 m below the camera). The flat-ground projection puts that
+// pixel where its ray meets the nadir's plane, 100 x 300 / 200 = 150 m east; the terrain projection
+// puts it back at 100 m, and both directions agree on the slope.
+TEST(GroundProjector, PlacesPixelsOnTheGivenTerrain) {
+  const auto cam = vtest::test_camera();
+  const geo::EulerRad level{0, 0, 0};
+  // Heights below the camera: a plane rising 1 m per metre east from 300 m below at the nadir.
+  const HeightBelow slope = [](const Eigen::Vector2d& en) { return 300.0 - en.x(); };
+  const GroundProjector flat(cam, level, 300.0), terrain(cam, level, 300.0, slope);
+  ASSERT_TRUE(terrain.valid() && terrain.has_terrain() && !flat.has_terrain());
+  const auto px = terrain.ground_en_to_pixel({100.0, 0.0});
+  ASSERT_TRUE(px);
+  const auto on_plane = flat.pixel_to_ground_en_m(*px);
+  const auto on_terrain = terrain.pixel_to_ground_en_m(*px);
+  ASSERT_TRUE(on_plane && on_terrain);
+  EXPECT_NEAR(on_plane->x(), 150.0, 1e-6);
+  EXPECT_NEAR(on_terrain->x(), 100.0, 0.05);
+  EXPECT_NEAR(on_terrain->y(), 0.0, 1e-6);
+  // Round trip over the frame on rolling terrain (a ridge and a slope), tilted and distorted.
+  const HeightBelow rolling = [](const Eigen::Vector2d& en) {
+    return 400.0 - 120.0 * std::exp(-std::pow(en.x() - 80.0, 2) / (2 * 90.0 * 90.0)) - 0.2 * en.y();
+  };
+  const GroundProjector tilted(vo_camera(), {geo::deg2rad(8.0), geo::deg2rad(-4.0), geo::deg2rad(70.0)}, 400.0, rolling);
+  int hits = 0;
+  for (double u : {10.0, 300.0, 640.0, 1200.0})
+    for (double v : {5.0, 360.0, 700.0}) {
+      const auto g = tilted.pixel_to_ground_en_m({u, v});
+      if (!g) continue;
+      ++hits;
+      const auto back = tilted.ground_en_to_pixel(*g);
+      ASSERT_TRUE(back);
+      EXPECT_NEAR(back->x, u, 0.05);
+      EXPECT_NEAR(back->y, v, 0.05);
+    }
+  EXPECT_EQ(hits, 12);
+  // Terrain at or above the camera, or too steep for the ray to meet, is a miss, not a wild point.
+  const HeightBelow wall = [](const Eigen::Vector2d& en) { return 300.0 - 20.0 * en.x(); };
+  const GroundProjector steep(cam, level, 300.0, wall);
+  EXPECT_FALSE(steep.pixel_to_ground_en_m({900.0, 359.5}));
+  // Unknown heights (NaN: off the DEM) fall back to the nadir's plane.
+  const GroundProjector unknown(cam, level, 300.0, [](const Eigen::Vector2d&) { return std::nan(""); });
+  const auto g = unknown.pixel_to_ground_en_m(*px);
+  ASSERT_TRUE(g);
+  EXPECT_NEAR(g->x(), 150.0, 1e-6);
+}
+
+// Relief inside the frame: flying north 300 m above the valley floor past a 150 m ridge to the
+// east, the flat-ground VO scales the points on the ridge by up to 2x; given the terrain it measures
+// the motion as over flat ground.
+TEST(VisualOdometry, MeasuresMotionOverReliefWithTheTerrain) {
+  const auto cam = vo_camera();
+  const double v_mps = 25.0, h_m = 300.0;
+  const geo::EulerRad att{0.0, geo::deg2rad(2.0), 0.0};
+  const geo::LatLon p0 = geo::destination(ftan().bounds().center(), 225.0, 300.0);
+  // Terrain in metres above the valley floor at (east, north) of the first nadir.
+  auto ground_m = [](double e, double n) { return 150.0 * std::exp(-std::pow(e - 140.0, 2) / (2 * 100.0 * 100.0)) + 0.1 * n; };
+  auto below_at = [&](double north_m) {
+    return HeightBelow([=](const Eigen::Vector2d& en) { return h_m + 0.1 * north_m - ground_m(en.x(), north_m + en.y()); });
+  };
+  const double dt = 1.0 / 3.0;
+  double err_flat = 0, err_terrain = 0, dist = 0;
+  for (const bool use_terrain : {false, true}) {
+    VisualOdometry vo(cam);
+    double sum_err = 0;
+    int valid = 0;
+    for (int i = 0; i < 8; ++i) {
+      const double north = v_mps * dt * i;
+      // The aircraft holds its height above the floor, which rises 0.1 m per metre north.
+      const double below = below_at(north)(Eigen::Vector2d::Zero());
+      const ViewPose pose{geo::destination(p0, 0.0, north), att, below, below_at(north)};
+      const cv::Mat img = render_view(ftan(), cam, pose);
+      ASSERT_FALSE(img.empty());
+      VoFrame f{i * dt, img, att, below};
+      if (use_terrain) f.height_below = below_at(north);
+      const VoResult r = vo.process(f);
+      if (i == 0) continue;
+      ASSERT_TRUE(r.valid) << r.reason;
+      ++valid;
+      sum_err += (r.displacement_ne_m - Eigen::Vector2d(v_mps * dt, 0.0)).norm();
+      if (use_terrain) dist += v_mps * dt;
+    }
+    (use_terrain ? err_terrain : err_flat) = sum_err;
+    EXPECT_EQ(valid, 7);
+  }
+  std::printf("[vision] VO past a 150 m ridge 300 m below: error %.2f %% of the distance flat, %.2f %% with the terrain\n",
+              100 * err_flat / dist, 100 * err_terrain / dist);
+  EXPECT_LT(err_terrain, 0.02 * dist);
+  EXPECT_GT(err_flat, 3.0 * err_terrain);
 }
 
 // One test for all flights: ctest runs every TEST in its own process, and each would reload the map.

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numbers>
 
 #include "geo/attitude.hpp"
@@ -45,12 +46,6 @@ int NavPipeline::sat_match_state() const {
   return reloc_.searching() ? 2 : 1;
 }
 
-double NavPipeline::height_agl_m(double t_s) {
-  if (!config_.dem) return altitude_->alt_m - config_.ground_elevation_m;
-  const auto p = filter_.estimate_at(t_s).position;
-  return height_agl_m(geo::LatLon{p.lat_deg, p.lon_deg});
-}
-
 double NavPipeline::height_agl_m(const geo::LatLon& where) {
   double ground_m = config_.ground_elevation_m;
   if (config_.dem) {
@@ -58,6 +53,17 @@ double NavPipeline::height_agl_m(const geo::LatLon& where) {
     else ++stats_.dem_misses;
   }
   return altitude_->alt_m - ground_m;
+}
+
+vision::HeightBelow NavPipeline::terrain_below(const geo::LatLon& nadir) const {
+  if (!config_.dem || !altitude_) return {};
+  // A local tangent frame at the nadir is exact enough over a frame's footprint (a few km).
+  return [dem = config_.dem, alt_m = altitude_->alt_m, frame = geo::LocalFrame({nadir.lat_deg, nadir.lon_deg, 0.0})](
+             const Eigen::Vector2d& offset_en_m) {
+    const geo::LatLonAlt p = frame.from_ned({offset_en_m.y(), offset_en_m.x(), 0.0});
+    const auto ground_m = dem->elevation_m({p.lat_deg, p.lon_deg});
+    return ground_m ? alt_m - *ground_m : std::numeric_limits<double>::quiet_NaN();
+  };
 }
 
 geo::EulerRad NavPipeline::corrected_attitude() const {
@@ -116,7 +122,9 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
     vf.attitude = corrected_attitude();
     if (config_.correct_heading)
       vf.heading_sigma_rad = std::hypot(heading_offset_sigma_rad(), config_.ahrs_yaw_white_sigma_rad);
-    vf.height_agl_m = height_agl_m(frame.t_s);
+    const auto nadir = filter_.estimate_at(frame.t_s).position;
+    vf.height_agl_m = height_agl_m(geo::LatLon{nadir.lat_deg, nadir.lon_deg});
+    vf.height_below = terrain_below({nadir.lat_deg, nadir.lon_deg});
     const vision::VoResult vo = vo_.process(vf);
     stats_.vo_ms_total += vo.ms;
     stats_.vo_ms_max = std::max(stats_.vo_ms_max, vo.ms);
@@ -197,6 +205,7 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
     req.camera = config_.camera;
     req.attitude = attitude;
     req.height_agl_m = height_agl_m(region.center);  // the terrain under this hypothesis
+    req.height_below = terrain_below(region.center);
     req.attitude_sigma_rad = config_.attitude_sigma_rad;
     req.yaw_sigma_rad = sweep_wide && region.offset_m == 0.0 ? std::max(yaw_sigma_rad, config_.search_yaw_sigma_rad)
                                                               : yaw_sigma_rad;

@@ -223,7 +223,8 @@ class NavPipeline final : public Navigator {
   geo::EulerRad corrected_attitude() const;
   // Height above ground over `where` (latest altitude minus the terrain there).
   double height_agl_m(const geo::LatLon& where);
-  double height_agl_m(double t_s);  // over the predicted position at t_s
+  // The terrain around `nadir` as heights below the latest altitude (empty without a DEM).
+  vision::HeightBelow terrain_below(const geo::LatLon& nadir) const;
 
   PipelineConfig config_;
   std::shared_ptr<const maps::MapSource> map_;

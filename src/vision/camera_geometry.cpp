@@ -26,8 +26,9 @@ cv::Vec2f grid_at(const cv::Mat& grid, int step, int u, int v) {
 
 }  // namespace
 
-GroundProjector::GroundProjector(const geo::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m)
-    : camera_(camera), height_m_(height_agl_m) {
+GroundProjector::GroundProjector(const geo::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m,
+                                 HeightBelow height_below)
+    : camera_(camera), height_m_(height_agl_m), height_below_(std::move(height_below)) {
   valid_ = camera.width_px > 0 && camera.height_px > 0 && camera.fx_px > 0 && camera.fy_px > 0 && finite(camera.cx_px) &&
            finite(camera.cy_px) && finite(attitude.roll) && finite(attitude.pitch) && finite(attitude.yaw) &&
            finite(height_agl_m) && height_agl_m > 1.0 && camera.q_cam_to_body.norm() > 0.5;
@@ -43,12 +44,29 @@ double GroundProjector::nadir_gsd_m() const {
   return valid_ ? height_m_ / std::sqrt(camera_.fx_px * camera_.fy_px) : 0.0;
 }
 
+double GroundProjector::height_below_at(const Eigen::Vector2d& en_m) const {
+  if (!height_below_) return height_m_;
+  const double h = height_below_(en_m);
+  return finite(h) ? h : height_m_;
+}
+
 std::optional<Eigen::Vector2d> GroundProjector::ray_to_ground(const Eigen::Vector3d& ray_cam) const {
   const Eigen::Vector3d d = r_cam_to_ned_ * ray_cam;
   const double n = d.norm();
   if (!(n > 0) || d.z() < std::sin(kMinDepressionRad) * n) return std::nullopt;
-  const double t = height_m_ / d.z();
-  return Eigen::Vector2d(t * d.y(), t * d.x());  // east, north
+  // The ray reaches the plane h metres below the camera at (east, north) = h / d.z * (d.y, d.x).
+  const auto at_depth = [&](double h) { const double t = h / d.z(); return Eigen::Vector2d(t * d.y(), t * d.x()); };
+  Eigen::Vector2d g = at_depth(height_m_);
+  if (!height_below_) return g;
+  for (int k = 0; k < kTerrainIterations; ++k) {
+    const double h = height_below_at(g);
+    if (!(h > 1.0)) return std::nullopt;  // terrain at or above the camera along this ray
+    const Eigen::Vector2d next = at_depth(h);
+    const double step_m = (next - g).norm();
+    g = next;
+    if (step_m < kTerrainToleranceM) return g;
+  }
+  return std::nullopt;
 }
 
 std::optional<Eigen::Vector2d> GroundProjector::pixel_to_ground_en_m(const cv::Point2d& px) const {
@@ -76,7 +94,7 @@ void GroundProjector::pixels_to_ground_en_m(const std::vector<cv::Point2f>& px, 
 
 std::optional<cv::Point2d> GroundProjector::ground_en_to_pixel(const Eigen::Vector2d& en_m) const {
   if (!valid_) return std::nullopt;
-  const Eigen::Vector3d p_ned(en_m.y(), en_m.x(), height_m_);
+  const Eigen::Vector3d p_ned(en_m.y(), en_m.x(), height_below_at(en_m));
   const Eigen::Vector3d c = r_cam_to_ned_.transpose() * p_ned;
   // Only points in front of the camera and below the depression limit are imaged consistently.
   if (c.z() <= 1e-6 || p_ned.z() < std::sin(kMinDepressionRad) * p_ned.norm()) return std::nullopt;

@@ -1,8 +1,10 @@
-// Flat-ground geometry of a calibrated camera on an aircraft: image pixel <-> ground point, both as
+// Ground geometry of a calibrated camera on an aircraft: image pixel <-> ground point, both as
 // east/north metres from the aircraft's nadir point, from the camera model, the autopilot attitude
-// and the height above ground. VO de-rotates with it; the satellite matcher orthorectifies with it.
+// and the height above ground (flat, or terrain given as heights around the nadir). VO de-rotates
+// with it; the satellite matcher orthorectifies with it.
 #pragma once
 
+#include <functional>
 #include <optional>
 #include <vector>
 
@@ -14,14 +16,23 @@
 
 namespace orthonav::vision {
 
+// The camera's height above the ground at a horizontal offset (east, north metres) from its nadir
+// point: terrain around the aircraft, e.g. from a DEM. NaN where unknown (the nadir height is used
+// there). An empty function is flat ground at the nadir height.
+using HeightBelow = std::function<double(const Eigen::Vector2d& offset_en_m)>;
+
 class GroundProjector {
  public:
-  // attitude: body-to-NED (3-2-1 Euler, as the autopilot reports it). height_agl_m > 0.
-  GroundProjector(const geo::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m);
+  // attitude: body-to-NED (3-2-1 Euler, as the autopilot reports it). height_agl_m > 0: straight
+  // below the camera. With height_below, each ray is intersected with that terrain instead of the
+  // plane at height_agl_m, so points on a slope or a ridge land where they are.
+  GroundProjector(const geo::CameraModel& camera, const geo::EulerRad& attitude, double height_agl_m,
+                  HeightBelow height_below = {});
 
   // False for an unusable camera model, attitude or height; every query then fails.
   bool valid() const { return valid_; }
   double height_agl_m() const { return height_m_; }
+  bool has_terrain() const { return bool(height_below_); }
   // Ground metres per pixel straight below the camera's optical centre (h / f).
   double nadir_gsd_m() const;
   const geo::CameraModel& camera() const { return camera_; }
@@ -29,6 +40,11 @@ class GroundProjector {
   // Rays flatter than this (angle below the horizon) are treated as not hitting the ground, so
   // a strongly tilted frame never produces points kilometres away.
   static constexpr double kMinDepressionRad = 0.25;
+  // Terrain intersection: fixed-point steps (ground point -> terrain height under it -> ground
+  // point) until it moves less than the tolerance. Each step shrinks the error by slope x
+  // tan(off-nadir angle); a ray that grazes steeper terrain does not converge and counts as a miss.
+  static constexpr int kTerrainIterations = 12;
+  static constexpr double kTerrainToleranceM = 0.05;
 
   // Distorted pixel -> ground east/north metres from the nadir point; nullopt above the horizon.
   std::optional<Eigen::Vector2d> pixel_to_ground_en_m(const cv::Point2d& px) const;
@@ -44,9 +60,11 @@ class GroundProjector {
   bool valid_ = false;
   geo::CameraModel camera_;
   double height_m_ = 0.0;
+  HeightBelow height_below_;
   Eigen::Matrix3d r_cam_to_ned_ = Eigen::Matrix3d::Identity();
   cv::Mat k_, dist_;
   std::optional<Eigen::Vector2d> ray_to_ground(const Eigen::Vector3d& ray_cam) const;
+  double height_below_at(const Eigen::Vector2d& en_m) const;
 };
 
 // A frame resampled onto the ground: north-up, square pixels of gsd_m, pixel (u, v) at

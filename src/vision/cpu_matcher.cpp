@@ -128,7 +128,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
   const cv::Mat grey = to_grey8(req.image);
   if (grey.empty()) return finish(reject(fix, NoFixReason::kBadInput, "image format not usable"));
   fix.diag.frame_px = std::int64_t(grey.total());
-  const GroundProjector proj0(cam, req.attitude, req.height_agl_m);
+  const GroundProjector proj0(cam, req.attitude, req.height_agl_m, req.height_below);
   if (!proj0.valid()) return finish(reject(fix, NoFixReason::kBadInput, "camera/attitude/height not usable"));
   const auto fp = proj0.footprint_en_m(8);
   if (fp.size() < 8) return finish(reject(fix, NoFixReason::kBadInput, "the camera does not see the ground"));
@@ -182,7 +182,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     t = Clock::now();
     geo::EulerRad att = req.attitude;
     att.yaw += dyaw_deg * std::numbers::pi / 180.0;
-    const GroundProjector proj(cam, att, req.height_agl_m);
+    const GroundProjector proj(cam, att, req.height_agl_m, req.height_below);
     const OrthoImage ortho = orthorectify(grey, proj, gsd_c, int(2.0 * o.coarse_template_px));
     if (ortho.empty()) continue;
     FeatureField tf;
@@ -232,6 +232,16 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
   if (fix.diag.uniqueness < o.min_uniqueness)
     return finish(reject(fix, NoFixReason::kAmbiguous, "uniqueness " + fmt(fix.diag.uniqueness, 3)));
   const geo::LatLon coarse_ll = fix.diag.candidate;
+  // The fine stage orthorectifies around the coarse nadir, so the terrain moves there with it.
+  double fine_height_m = req.height_agl_m;
+  HeightBelow fine_below;
+  if (req.height_below) {
+    const geo::LocalFrame lf({req.predicted.lat_deg, req.predicted.lon_deg, 0.0});
+    const Eigen::Vector3d ned = lf.to_ned({coarse_ll.lat_deg, coarse_ll.lon_deg, 0.0});
+    const Eigen::Vector2d off_en(ned.y(), ned.x());
+    fine_below = [below = req.height_below, off_en](const Eigen::Vector2d& en) { return below(en + off_en); };
+    if (const double h = fine_below(Eigen::Vector2d::Zero()); std::isfinite(h) && h > 5.0) fine_height_m = h;
+  }
 
   // ---- fine: independent patches around the coarse solution, then a robust similarity ----
   double rot_fit_seen_deg = std::nan("");
@@ -239,7 +249,7 @@ SatelliteFix run_field_pipeline(const MatchRequest& req, const maps::MapSource& 
     t = Clock::now();
     geo::EulerRad att = req.attitude;
     att.yaw += yaw_off_rad;
-    const GroundProjector proj(cam, att, req.height_agl_m);
+    const GroundProjector proj(cam, att, fine_height_m, fine_below);
     const OrthoImage of = orthorectify(grey, proj, gsd_f, int(2.0 * o.coarse_template_px * gsd_c / gsd_f));
     FeatureField tff;
     if (of.empty() || !extractor.extract(of.image, of.valid, gsd_f, tff, why))

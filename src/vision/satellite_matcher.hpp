@@ -14,6 +14,7 @@
 #include "geo/attitude.hpp"
 #include "geo/geo.hpp"
 #include "maps/map_source.hpp"
+#include "vision/camera_geometry.hpp"
 
 namespace orthonav::vision {
 
@@ -22,7 +23,11 @@ struct MatchRequest {
   cv::Mat image;           // as captured (grey or BGR), distorted
   geo::CameraModel camera;
   geo::EulerRad attitude;  // body-to-NED at t_frame
-  double height_agl_m = 0.0;
+  double height_agl_m = 0.0;  // below the camera at `predicted`
+  // The terrain around `predicted` (heights below the camera, e.g. from a DEM): the frame is then
+  // orthorectified onto it, as the map was, so relief inside the frame does not distort it. Empty:
+  // flat ground at height_agl_m. Called from the matching thread: it must be thread-safe.
+  HeightBelow height_below;
   // 1-sigma roll/pitch error of the autopilot attitude: shifts the nadir point by height x error,
   // which no image evidence reveals, so it enters the fix covariance.
   double attitude_sigma_rad = 0.005;

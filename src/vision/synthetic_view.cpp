@@ -8,7 +8,7 @@
 namespace orthonav::vision {
 
 cv::Mat render_view(const maps::MapSource& map, const geo::CameraModel& camera, const ViewPose& pose) {
-  const GroundProjector proj(camera, pose.attitude, pose.height_agl_m);
+  const GroundProjector proj(camera, pose.attitude, pose.height_agl_m, pose.height_below);
   if (!proj.valid() || !geo::is_valid(pose.position)) return {};
   double extent = 0;
   for (const auto& p : proj.footprint_en_m(8)) extent = std::max(extent, p.norm());

@@ -1,5 +1,5 @@
-// Synthetic camera frames rendered from a map (flat ground): what the nadir camera would see at a
-// pose. Used by tests, the benchmark and `orthonav match --render` to exercise matching without a
+// Synthetic camera frames rendered from a map (flat ground, or a given terrain): what the nadir
+// camera would see at a pose. Used by tests, the benchmark and `orthonav match --render` to exercise matching without a
 // flight; the simulator has its own, richer renderer.
 #pragma once
 
@@ -9,6 +9,7 @@
 #include "geo/attitude.hpp"
 #include "geo/geo.hpp"
 #include "maps/map_source.hpp"
+#include "vision/camera_geometry.hpp"
 
 namespace orthonav::vision {
 
@@ -16,6 +17,7 @@ struct ViewPose {
   geo::LatLon position;   // aircraft
   geo::EulerRad attitude; // body-to-NED
   double height_agl_m = 500.0;
+  HeightBelow height_below;  // terrain around the nadir; empty: flat at height_agl_m
 };
 
 // BGR frame of camera.width_px x camera.height_px; black where the map has no imagery. Empty when

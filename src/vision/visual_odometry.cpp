@@ -20,6 +20,7 @@ struct VisualOdometry::State {
   double t_s = 0.0;
   geo::EulerRad attitude;
   double height_m = 0.0;
+  HeightBelow height_below;  // the terrain around the previous frame's nadir (empty: flat)
   cv::Size size;
   std::vector<cv::Mat> pyramid;
   std::vector<cv::Point2f> corners;  // processing pixels
@@ -240,7 +241,7 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
       cam.fx_px *= sx, cam.fy_px *= sy, cam.cx_px = (cam.cx_px + 0.5) * sx - 0.5, cam.cy_px = (cam.cy_px + 0.5) * sy - 0.5;
       cam.width_px = grey.cols, cam.height_px = grey.rows;
     }
-    const GroundProjector proj(cam, frame.attitude, frame.height_agl_m);
+    const GroundProjector proj(cam, frame.attitude, frame.height_agl_m, frame.height_below);
     if (!proj.valid()) return lose("camera, attitude or height unusable", false);
     if (s_->have && !(frame.t_s > s_->t_s)) return lose("frame time not after the previous frame", false);
 
@@ -257,7 +258,7 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
     bool motion_ok = false;
     if (s_->have && s_->size == img.size() && !s_->corners.empty()) {
       const double dt = frame.t_s - s_->t_s;
-      const GroundProjector prev(cam, s_->attitude, s_->height_m);
+      const GroundProjector prev(cam, s_->attitude, s_->height_m, s_->height_below);
       // Pixel pairs (previous, current; processing pixels) -> ground pairs (current, previous).
       auto to_ground = [&](const std::vector<cv::Point2f>& q0, const std::vector<cv::Point2f>& q1,
                            std::vector<cv::Point2f>& a, std::vector<cv::Point2f>& b) {
@@ -359,6 +360,7 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
     s_->scale = scale;
     s_->attitude = frame.attitude;
     s_->height_m = frame.height_agl_m;
+    s_->height_below = frame.height_below;
     s_->t_s = frame.t_s;
     s_->have = true;
     s_->seen_frames = true;

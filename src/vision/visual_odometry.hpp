@@ -1,6 +1,6 @@
-// Nadir visual odometry: frame-to-frame horizontal displacement of the aircraft over flat ground,
-// from bucketed corners tracked with pyramidal Lucas-Kanade (forward-backward checked), de-rotated
-// with the autopilot attitude, scaled by the height above ground, fitted robustly on the ground plane.
+// Nadir visual odometry: frame-to-frame horizontal displacement of the aircraft, from bucketed
+// corners tracked with pyramidal Lucas-Kanade (forward-backward checked), de-rotated with the
+// autopilot attitude, placed on the ground (flat, or a given terrain) and fitted robustly there.
 // Where LK cannot follow (motion beyond its capture range, a sharp turn between low-rate frames) the
 // same pair is re-acquired by matching ORB features, which need no motion prior.
 #pragma once
@@ -13,6 +13,7 @@
 
 #include "geo/camera_model.hpp"
 #include "geo/attitude.hpp"
+#include "vision/camera_geometry.hpp"
 
 namespace orthonav::vision {
 
@@ -66,6 +67,10 @@ struct VoFrame {
   cv::Mat image;  // as captured (grey or BGR), distorted
   geo::EulerRad attitude;
   double height_agl_m = 0.0;
+  // The terrain around the nadir (heights below the camera, e.g. from a DEM): tracked points are
+  // then placed on it, not on the plane at height_agl_m, so relief inside the frame does not scale
+  // the displacement. Empty: flat ground.
+  HeightBelow height_below;
   // 1-sigma error of attitude.yaw for this frame when the caller knows it (a corrected heading);
   // < 0: VoOptions::heading_sigma_rad.
   double heading_sigma_rad = -1.0;
