@@ -3,7 +3,7 @@
 # bound, the registration sigma and the satellite floor were tuned on: in-sample) and a HELD-OUT set
 # (other year pairs, other routes and camera/map pairings, other seeds; never tuned on), each flight
 # over several seeds with the simulated world on — SRTM terrain where it exists (the estimator gets the
-# same DEM), the map misregistered (3 m RMS field + 2 m offset), sensors the filter does not know,
+# same DEM; UNKNOWN_RELIEF_M=X adds X m RMS of relief it does not know), the map misregistered (3 m RMS field + 2 m offset), sensors the filter does not know,
 # geometric change in the camera's world (parcels moved, buildings, trees, floods; GEOMETRIC_CHANGE, default 1).
 # Prints two tables, per flight the median and the worst over the seeds.
 #
@@ -65,8 +65,11 @@ if [ -n "${WORLD_OFF:-}" ]; then
   WORLD="" ; FTAN_TERRAIN="" ; LANDQ_TERRAIN=""
 else
   WORLD="--misregistration-m 3 --map-offset-m 2 --unknown-sensors --geometric-change ${GEOMETRIC_CHANGE:-1}"
-  FTAN_TERRAIN="--terrain $FTAN_DEM --estimator-dem $FTAN_DEM"
-  LANDQ_TERRAIN="--terrain $LANDQ_DEM --estimator-dem $LANDQ_DEM"
+  # UNKNOWN_RELIEF_M: a smooth relief (RMS, m) on the world's terrain that the estimator's DEM
+  # does not have, as real ground differs from SRTM; default 0 (the estimator's DEM is the world's).
+  UNKNOWN_RELIEF="--relief-m ${UNKNOWN_RELIEF_M:-0}"
+  FTAN_TERRAIN="--terrain $FTAN_DEM --estimator-dem $FTAN_DEM $UNKNOWN_RELIEF"
+  LANDQ_TERRAIN="--terrain $LANDQ_DEM --estimator-dem $LANDQ_DEM $UNKNOWN_RELIEF"
 fi
 
 # set | name | base seed | map | camera imagery | options
