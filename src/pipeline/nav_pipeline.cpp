@@ -56,7 +56,7 @@ double NavPipeline::height_agl_m(const geo::LatLon& where) {
 }
 
 vision::HeightBelow NavPipeline::terrain_below(const geo::LatLon& nadir) const {
-  if (!config_.dem || !altitude_) return {};
+  if (!config_.dem || !altitude_ || !geo::is_valid(nadir)) return {};
   // A local tangent frame at the nadir is exact enough over a frame's footprint (a few km).
   return [dem = config_.dem, alt_m = altitude_->alt_m, frame = geo::LocalFrame({nadir.lat_deg, nadir.lon_deg, 0.0})](
              const Eigen::Vector2d& offset_en_m) {
