@@ -27,7 +27,7 @@ struct MatchRequest {
   // The terrain around `predicted` (heights below the camera, e.g. from a DEM): the frame is then
   // orthorectified onto it, as the map was, so relief inside the frame does not distort it. Empty:
   // flat ground at height_agl_m. Called from the matching thread: it must be thread-safe.
-  HeightBelow height_below;
+  HeightBelow height_below = {};
   // 1-sigma roll/pitch error of the autopilot attitude: shifts the nadir point by height x error,
   // which no image evidence reveals, so it enters the fix covariance.
   double attitude_sigma_rad = 0.005;

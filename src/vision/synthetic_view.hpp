@@ -17,7 +17,7 @@ struct ViewPose {
   geo::LatLon position;   // aircraft
   geo::EulerRad attitude; // body-to-NED
   double height_agl_m = 500.0;
-  HeightBelow height_below;  // terrain around the nadir; empty: flat at height_agl_m
+  HeightBelow height_below = {}; // terrain around the nadir; empty: flat at height_agl_m
 };
 
 // BGR frame of camera.width_px x camera.height_px; black where the map has no imagery. Empty when
