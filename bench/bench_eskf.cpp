@@ -90,9 +90,10 @@ void BM_PropagateCovarianceOnly(benchmark::State& state) {
   AugCov p = AugCov::Identity() * 0.1;
   const ImuNoise noise;
   const HeadingBiasNoise heading;
+  const VoScaleNoise scale;
   const Eigen::Vector3d g(0.01, 0.02, 0.1), a(0.1, 2.0, -9.8);
   for (auto _ : state) {
-    propagate_covariance(p, x, g, a, 1.0 / kRate, noise, heading);
+    propagate_covariance(p, x, g, a, 1.0 / kRate, noise, heading, scale);
     benchmark::DoNotOptimize(p.data());
   }
 }

@@ -183,6 +183,10 @@ struct RunOptions {
   bool attitude = true;
   bool altitude = true;
   double vo_sigma_m = 0.0;          // > 0: TEST VO displacement source (truth + noise)
+  double vo_scale = 1.0;            // VO's true scale k (measured displacement over true)
+  // VO rotated with the AHRS yaw minus the filter's heading bias so far, as the pipeline does
+  // (false: with the raw AHRS yaw, so the measurements do not depend on the filter's state)
+  bool vo_corrected_by_filter = true;
   double sat_every_s = 0.0;         // > 0: TEST satellite fixes (truth + noise)
   double sat_sigma_m = 5.0;         // per axis
   double sat_delay_s = 0.0;         // arrival latency (0: fused at its frame time, before the next IMU)
@@ -277,6 +281,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
     Eigen::Vector2d z;
     Eigen::Matrix2d r;
     double t0_s = 0.0;  // VO only
+    double heading_offset_rad = 0.0;  // VO only: the heading bias it was rotated with
   };
   std::deque<Pending> sats, vos;
   auto deliver_sat = [&](const Pending& s) {
@@ -303,7 +308,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       sats.pop_front();
     }
     while (!vos.empty() && vos.front().arrive_s <= t) {
-      filter.fuse_vo(vos.front().t0_s, vos.front().t_s, vos.front().z, vos.front().r);
+      filter.fuse_vo(vos.front().t0_s, vos.front().t_s, vos.front().z, vos.front().r, vos.front().heading_offset_rad);
       vos.pop_front();
     }
     if (t + 1e-9 >= next_eval) {
@@ -317,6 +322,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
         truth.b_gyro_radps = bias_truth->b_gyro[k];
       }
       truth.b_ahrs_yaw_rad = b_yaw;
+      truth.k_vo = o.vo_scale;
       Epoch e;
       e.t_s = t;
       e.ahrs_yaw_bias_rad = b_yaw;
@@ -351,13 +357,18 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
         if (o.altitude) filter.fuse_altitude(tf, alt_true + c.altitude.sigma_m * nd(rng));
       }
       if (o.vo_sigma_m > 0.0) {
-        const Eigen::Vector2d d = (tr.p_ned_m - f.at(last_frame).p_ned_m).head<2>() +
+        // As the pipeline makes it: scaled by VO's k, rotated with the AHRS yaw (truth + b) minus
+        // the heading bias the filter has estimated so far.
+        const double used = o.vo_corrected_by_filter ? filter.ahrs_yaw_bias_rad() : 0.0, a = b_yaw - used;
+        Eigen::Matrix2d rot;
+        rot << std::cos(a), -std::sin(a), std::sin(a), std::cos(a);
+        const Eigen::Vector2d d = o.vo_scale * rot * (tr.p_ned_m - f.at(last_frame).p_ned_m).head<2>() +
                                   o.vo_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
         const Eigen::Matrix2d r = o.vo_sigma_m * o.vo_sigma_m * Eigen::Matrix2d::Identity();
         if (o.vo_delay_s > 0.0) {
-          vos.push_back({tf + o.vo_delay_s, tf, d, r, last_frame});
+          vos.push_back({tf + o.vo_delay_s, tf, d, r, last_frame, used});
         } else {
-          filter.fuse_vo(last_frame, tf, d, r);
+          filter.fuse_vo(last_frame, tf, d, r, used);
         }
       }
       filter.mark_frame(tf);
@@ -388,7 +399,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   }
   // Whatever is still in flight arrives after the last IMU sample (late, through the history).
   for (const Pending& s : sats) deliver_sat(s);
-  for (const Pending& v : vos) filter.fuse_vo(v.t0_s, v.t_s, v.z, v.r);
+  for (const Pending& v : vos) filter.fuse_vo(v.t0_s, v.t_s, v.z, v.r, v.heading_offset_rad);
   return res;
 }
 

@@ -205,6 +205,8 @@ TEST(SensorDatasheet, TheBundledFileHoldsTheBuiltInValues) {
   EXPECT_TRUE(near(file.heading_bias.initial_sigma_rad, built_in.heading_bias.initial_sigma_rad));
   EXPECT_TRUE(near(file.heading_bias.random_walk_rad_per_rts, built_in.heading_bias.random_walk_rad_per_rts));
   EXPECT_TRUE(near(file.baro_sigma_m, built_in.baro_sigma_m));
+  EXPECT_TRUE(near(file.vo_scale.initial_sigma, built_in.vo_scale.initial_sigma));
+  EXPECT_TRUE(near(file.vo_scale.random_walk_per_rts, built_in.vo_scale.random_walk_per_rts));
 }
 
 TEST(SensorDatasheet, GivenKeysLandInTheFilterTheOthersKeepTheirDefault) {
@@ -230,7 +232,7 @@ TEST(SensorDatasheet, GivenKeysLandInTheFilterTheOthersKeepTheirDefault) {
 TEST(SensorDatasheet, EveryMistakeNamesItsPlaceAndWhatToChange) {
   EXPECT_NE(sensor_error_of("imu:\n  gyro_noise: 1e-4\n").find(":2:3: unknown key 'gyro_noise' in imu (keys: "),
             std::string::npos);
-  EXPECT_NE(sensor_error_of("camera:\n  fx: 800\n").find(":1:1: unknown section 'camera'"), std::string::npos);
+  EXPECT_NE(sensor_error_of("gimbal:\n  fx: 800\n").find(":1:1: unknown section 'gimbal'"), std::string::npos);
   EXPECT_NE(sensor_error_of("baro:\n  sigma_m: fast\n").find(":2:12: baro.sigma_m must be a number"), std::string::npos);
   EXPECT_NE(sensor_error_of("baro:\n  sigma_m: [1, 2]\n").find("baro.sigma_m must be a number"), std::string::npos);
   // A degree value given in radians (or the reverse) is caught by the key's range.
@@ -240,7 +242,7 @@ TEST(SensorDatasheet, EveryMistakeNamesItsPlaceAndWhatToChange) {
   EXPECT_NE(sensor_error_of("imu:\n  accel_bias_initial_sigma_mps2: -1\n").find("is outside"), std::string::npos);
   EXPECT_NE(sensor_error_of("imu:\n  accel_bias_initial_sigma_mps2: .nan\n").find("is outside"), std::string::npos);
   EXPECT_NE(sensor_error_of("imu: 3\n").find("section 'imu' must map keys to numbers"), std::string::npos);
-  EXPECT_NE(sensor_error_of("- 1\n- 2\n").find("expected the sections imu, ahrs and baro"), std::string::npos);
+  EXPECT_NE(sensor_error_of("- 1\n- 2\n").find("expected the sections imu, ahrs, baro and camera"), std::string::npos);
   EXPECT_NE(sensor_error_of("imu: {a: 1\n").find("not valid YAML"), std::string::npos);
   try {
     load_sensor_datasheet((kTempRoot / "absent.yaml").string());

@@ -60,6 +60,7 @@ TEST(EskfDelayed, FixFused400MsLateEqualsTheSameFixOnTime) {
   base.init_sigma_h_m = 30.0;
   base.sat_every_s = 1.0;
   base.vo_sigma_m = 0.5;
+  base.vo_corrected_by_filter = false;  // the same VO measurements in both filters
   base.eval_every_s = 1.0;
   base.eval_offset_s = 0.5;  // evaluate when no fix is in flight
   // WHEN the fixes are fused on time in one filter and 400 ms late in another
@@ -100,6 +101,7 @@ TEST(EskfDelayed, LateVoDisplacementsAreExactToo) {
   const auto imu = noisy_imu(f, cfg.imu, imu_rng);
   RunOptions base;
   base.vo_sigma_m = 0.5;
+  base.vo_corrected_by_filter = false;  // the same VO measurements in both filters
   base.sat_every_s = 2.0;
   base.sat_delay_s = 0.9;
   RunOptions late_vo = base;

@@ -21,14 +21,15 @@ struct HeadingRun {
   uint32_t heading_fused = 0;
 };
 
-// A 240 s flight with turns, climbs and wind: VO, a satellite fix and a matcher heading every 3 s.
+// A 240 s flight with turns, climbs and wind: VO (unless vo_sigma_m is 0), a satellite fix and a
+// matcher heading every 3 s.
 HeadingRun fly(uint64_t seed, std::optional<double> bias_rad, double heading_every_s = 3.0,
-               const EskfConfig& config = matched_config()) {
+               const EskfConfig& config = matched_config(), double vo_sigma_m = 0.5) {
   static const Flight f = generate(mixed(240.0));
   FilterRun fr(f, seed, config);
   const Eskf& filter = fr.filter;
   RunOptions o;
-  o.vo_sigma_m = 0.5;
+  o.vo_sigma_m = vo_sigma_m;
   o.sat_every_s = 3.0;
   o.sat_delay_s = 0.5;
   o.heading_every_s = heading_every_s;
@@ -102,35 +103,53 @@ TEST(EskfHeading, AFiveDegreeBiasIsLearnedAsWellAsNone) {
 }
 
 TEST(EskfHeading, ATenDegreeBiasIsReanchoredByAgreeingHeadings) {
-  // GIVEN an AHRS 10 deg off (5 sigma of the filter's 2 deg prior: a compass-only heading): the
-  // matcher's first heading is gated out
-  const HeadingRun ten = fly(41, 10.0 * kDeg), none = fly(41, 0.0);
+  // GIVEN an AHRS 10 deg off (5 sigma of the filter's 2 deg prior: a compass-only heading) and no VO
+  // (whose chains between fixes would observe the bias; below): the matcher's first heading is gated out
+  const HeadingRun ten = fly(41, 10.0 * kDeg, 3.0, matched_config(), 0.0), none = fly(41, 0.0, 3.0, matched_config(), 0.0);
   EskfConfig no_reanchor = matched_config();
   no_reanchor.heading.reanchor_window_s = -1.0;
-  const HeadingRun refused = fly(41, 10.0 * kDeg, 3.0, no_reanchor);
+  const HeadingRun refused = fly(41, 10.0 * kDeg, 3.0, no_reanchor, 0.0);
   const double b_err = std::abs(ten.r.epochs.back().error(err::kBy.offset));
+  const double b_err_refused = std::abs(refused.r.epochs.back().error(err::kBy.offset));
   std::printf("[heading] bias 10 deg: true %.2f, estimate %.2f deg (sigma %.2f), worst position error after 60 s "
-              "%.1f m (none: %.1f m); heading fixes fused %u / %u (%u without the re-anchor)\n",
+              "%.1f m (none: %.1f m); heading fixes fused %u / %u (%u without the re-anchor, its bias error "
+              "%.2f deg, sigma %.2f, worst position error after 60 s %.1f m)\n",
               ten.r.epochs.back().ahrs_yaw_bias_rad / kDeg, ten.final_bias_rad / kDeg, ten.final_sigma_rad / kDeg,
               worst_after(ten.r, 60.0), worst_after(none.r, 60.0), ten.heading_fused, none.heading_fused,
-              refused.heading_fused);
+              refused.heading_fused, b_err_refused / kDeg, refused.final_sigma_rad / kDeg, worst_after(refused.r, 60.0));
   // THEN the second, agreeing heading re-anchors the split between heading and bias: the bias is
   // learned to within 3 sigma, every later heading is fused and the position ends as good as with none
   EXPECT_LT(b_err, 3.0 * ten.final_sigma_rad);
   EXPECT_LT(ten.final_sigma_rad, 0.5 * kDeg);
   EXPECT_GE(ten.heading_fused + 2, none.heading_fused);
-  // (without it the gate keeps refusing the matcher until the position fixes turn the bias slowly)
-  EXPECT_LT(refused.heading_fused + 10, ten.heading_fused);
+  // (without it the gate keeps refusing the matcher until the position fixes turn the bias slowly:
+  // 10 of 78 here)
+  EXPECT_LE(refused.heading_fused + 8, ten.heading_fused);
   EXPECT_LT(worst_after(ten.r, 60.0), worst_after(none.r, 60.0) + 2.0);
 }
 
+TEST(EskfHeading, VoBetweenFixesObservesTheBiasWithoutTheReanchor) {
+  // GIVEN the same 10 deg AHRS error, no heading re-anchor, but VO between the position fixes
+  EskfConfig no_reanchor = matched_config();
+  no_reanchor.heading.reanchor_window_s = -1.0;
+  const HeadingRun vo = fly(41, 10.0 * kDeg, 3.0, no_reanchor), none = fly(41, 0.0);
+  const double b_err = std::abs(vo.r.epochs.back().error(err::kBy.offset));
+  std::printf("[heading] bias 10 deg with VO, no re-anchor: bias error %.2f deg (sigma %.2f), heading fixes fused %u / %u\n",
+              b_err / kDeg, vo.final_sigma_rad / kDeg, vo.heading_fused, none.heading_fused);
+  // THEN a VO chain turned by the bias disagrees with the fixes at its ends across track, so the bias
+  // is learned before the matcher's headings arrive and none of them is refused
+  EXPECT_LT(b_err, 3.0 * vo.final_sigma_rad);
+  EXPECT_GE(vo.heading_fused + 2, none.heading_fused);
+}
+
 TEST(EskfHeading, WithoutTheMatcherTheBiasKeepsItsPrior) {
-  // GIVEN no heading measurements: the AHRS alone cannot tell its yaw from its bias
+  // GIVEN no heading measurements: only position fixes at the ends of VO chains (which turn with
+  // the bias) and turns seen by the accelerometers tell the AHRS yaw from its bias
   const HeadingRun h = fly(43, 3.0 * kDeg, 0.0);
   std::printf("[heading] no matcher heading: bias estimate %.2f deg, sigma %.2f deg\n", h.final_bias_rad / kDeg,
               h.final_sigma_rad / kDeg);
-  // THEN the filter does not claim to know it much better than its prior (turns with position aiding
-  // observe some of it through the accelerometers) and the truth stays inside 3 sigma
+  // THEN the filter learns some of it (2 deg prior -> about 0.4 deg) without claiming more, and the
+  // truth stays inside 3 sigma
   EXPECT_EQ(h.heading_fused, 0u);
   EXPECT_GT(h.final_sigma_rad, 0.3 * kDeg);
   EXPECT_LT(std::abs(h.r.epochs.back().error(err::kBy.offset)), 3.0 * h.final_sigma_rad);

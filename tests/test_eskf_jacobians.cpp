@@ -23,6 +23,7 @@ NominalState sample_state(std::mt19937_64& rng) {
   x.b_accel_mps2 = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1;
   x.b_gyro_radps = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.002;
   x.b_ahrs_yaw_rad = 0.05 * u(rng);
+  x.k_vo = 1.0 + 0.03 * u(rng);
   return x;
 }
 
@@ -79,6 +80,7 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   std::mt19937_64 rng(11);
   const ImuNoise n;
   const HeadingBiasNoise hn;
+  const VoScaleNoise kn;
   const NominalState x = sample_state(rng);
   const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
   const double dt = 0.005;
@@ -98,8 +100,9 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   ErrCov expected = jac * var.asDiagonal() * jac.transpose();
   expected.block<3, 3>(9, 9) += std::pow(n.accel_bias_random_walk_mps2_per_rts, 2) * dt * Eigen::Matrix3d::Identity();
   expected.block<3, 3>(12, 12) += std::pow(n.gyro_bias_random_walk_radps_per_rts, 2) * dt * Eigen::Matrix3d::Identity();
-  expected(15, 15) += std::pow(hn.random_walk_rad_per_rts, 2) * dt;
-  const ErrCov q = process_noise(n, hn, dt);
+  expected(err::kBy.offset, err::kBy.offset) += std::pow(hn.random_walk_rad_per_rts, 2) * dt;
+  expected(err::kK.offset, err::kK.offset) += std::pow(kn.random_walk_per_rts, 2) * dt;
+  const ErrCov q = process_noise(n, hn, kn, dt);
   // Relative agreement; the O(|w dt|^2) left-Jacobian term in the gyro block is below 1e-4.
   EXPECT_LT((q - expected).norm(), 1e-4 * q.norm());
   // Positive semi-definite (the p-v block is exactly rank 3: one held sample drives both).
@@ -111,6 +114,7 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
   std::mt19937_64 rng(3);
   const ImuNoise n;
   const HeadingBiasNoise hn;
+  const VoScaleNoise kn;
   for (int trial = 0; trial < 10; ++trial) {
     const NominalState x = sample_state(rng);
     const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
@@ -118,9 +122,9 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
     AugCov f = AugCov::Identity();
     f.topLeftCorner<err::kSize, err::kSize>() = error_transition(x, g, a, 0.005);
     AugCov expected = f * p0 * f.transpose();
-    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, 0.005);
+    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, kn, 0.005);
     AugCov p = p0;
-    propagate_covariance(p, x, g, a, 0.005, n, hn);
+    propagate_covariance(p, x, g, a, 0.005, n, hn, kn);
     EXPECT_LT((p - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
   }
 }
@@ -245,16 +249,21 @@ TEST(EskfJacobian, VoDisplacementModelIncludingTheClone) {
       clones[k].t_s = k;
       clones[k].p_ne_m = Eigen::Vector2d(10.0 * k, -5.0 * k);
     }
-    const double tau = 0.004;
+    const double tau = 0.004, used = 0.02 * slot - 0.03;  // the heading bias the caller corrected
     const Linearized<2> lin =
-        vo_displacement_model(x, clones, slot, Eigen::Vector2d(8.0, 1.0), Eigen::Matrix2d::Identity(), tau);
+        vo_displacement_model(x, clones, slot, Eigen::Vector2d(8.0, 1.0), Eigen::Matrix2d::Identity(), tau, used);
     ASSERT_TRUE(lin.ok);
-    expect_jacobian<2>(x, clones, lin.h,
-                       [slot, tau](const NominalState& s, const Clones& c) { return vo_displacement_h(s, c, slot, tau); },
-                       1e-6, "vo");
+    expect_jacobian<2>(
+        x, clones, lin.h,
+        [slot, tau, used](const NominalState& s, const Clones& c) { return vo_displacement_h(s, c, slot, tau, used); },
+        1e-6, "vo");
+    // The heading bias and the scale are both seen (cross- and along-track of the displacement).
+    EXPECT_GT((lin.h.block<2, 1>(0, err::kBy.offset).norm()), 100.0);
+    EXPECT_GT((lin.h.block<2, 1>(0, err::kK.offset).norm()), 100.0);
   }
   Clones none{};
-  EXPECT_FALSE(vo_displacement_model(NominalState{}, none, 0, Eigen::Vector2d::Zero(), Eigen::Matrix2d::Identity(), 0).ok);
+  EXPECT_FALSE(
+      vo_displacement_model(NominalState{}, none, 0, Eigen::Vector2d::Zero(), Eigen::Matrix2d::Identity(), 0, 0).ok);
 }
 
 TEST(EskfJacobian, CloneCreation) {

@@ -16,3 +16,6 @@ ahrs:
   heading_bias_random_walk_deg_per_rts: 0.0974 # and how fast it wanders (0.0017 rad/sqrt(s))
 baro:
   sigma_m: 1.0                                 # per sample (its slow drift is floored separately)
+camera:
+  scale_initial_sigma_percent: 2.0             # VO's scale: focal-length calibration and height bias
+  scale_random_walk_percent_per_rts: 0.03      # and how fast it wanders (0.5 % in 5 min)

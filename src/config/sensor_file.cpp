@@ -39,6 +39,9 @@ const std::map<std::string, Section>& layout() {
         {"heading_bias_initial_sigma_deg", {[](SensorDatasheet& s) -> double& { return s.heading_bias.initial_sigma_rad; }, kDeg, 0.01, 30.0}},
         {"heading_bias_random_walk_deg_per_rts", {[](SensorDatasheet& s) -> double& { return s.heading_bias.random_walk_rad_per_rts; }, kDeg, 0.0, 5.0}}}},
       {"baro", {{"sigma_m", {[](SensorDatasheet& s) -> double& { return s.baro_sigma_m; }, 1.0, 0.01, 100.0}}}},
+      {"camera",
+       {{"scale_initial_sigma_percent", {[](SensorDatasheet& s) -> double& { return s.vo_scale.initial_sigma; }, 0.01, 0.05, 20.0}},
+        {"scale_random_walk_percent_per_rts", {[](SensorDatasheet& s) -> double& { return s.vo_scale.random_walk_per_rts; }, 0.01, 0.0, 1.0}}}},
   };
   return l;
 }
@@ -56,11 +59,11 @@ SensorDatasheet load_sensor_datasheet(const std::string& path, const SensorDatas
   const YAML::Node root = detail::load_yaml(path, "sensor datasheet file");
   SensorDatasheet out = defaults;
   if (root.IsNull()) return out;
-  if (!root.IsMap()) throw fail(root.Mark(), "expected the sections imu, ahrs and baro");
+  if (!root.IsMap()) throw fail(root.Mark(), "expected the sections imu, ahrs, baro and camera");
   for (const auto& sec : root) {
     const std::string name = sec.first.IsScalar() ? sec.first.Scalar() : std::string();
     const auto it = layout().find(name);
-    if (it == layout().end()) throw fail(sec.first.Mark(), "unknown section '" + name + "' (sections: imu, ahrs, baro)");
+    if (it == layout().end()) throw fail(sec.first.Mark(), "unknown section '" + name + "' (sections: imu, ahrs, baro, camera)");
     if (sec.second.IsNull()) continue;
     if (!sec.second.IsMap()) throw fail(sec.second.Mark(), "section '" + name + "' must map keys to numbers");
     for (const auto& kv : sec.second) {

@@ -106,6 +106,12 @@ void Eskf::initialize(const InitialFix& fix) {
       by_sigma = *fix.ahrs_yaw_bias_sigma_rad;
   }
   d(err::kBy.offset) = by_sigma * by_sigma;
+  double k_sigma = config_.vo_scale.initial_sigma;
+  if (fix.vo_scale && std::isfinite(*fix.vo_scale) && std::abs(*fix.vo_scale - 1.0) < 0.2) {
+    core_.x.k_vo = *fix.vo_scale;
+    if (fix.vo_scale_sigma && *fix.vo_scale_sigma > 0.0 && *fix.vo_scale_sigma < k_sigma) k_sigma = *fix.vo_scale_sigma;
+  }
+  d(err::kK.offset) = k_sigma * k_sigma;
   core_.p = d.asDiagonal();
   AidSourceStatus& s = core_.aid[static_cast<int>(AidKind::kStartupFix)];
   aid_on_received(s, fix.t_s);
@@ -129,6 +135,8 @@ void Eskf::initialize(const InitialFix& fix) {
 double Eskf::ahrs_yaw_bias_sigma_rad() const {
   return std::sqrt(std::max(0.0, core_.p(err::kBy.offset, err::kBy.offset)));
 }
+
+double Eskf::vo_scale_sigma() const { return std::sqrt(std::max(0.0, core_.p(err::kK.offset, err::kK.offset))); }
 
 // ---------------------------------------------------------------------------------------------
 // Outputs

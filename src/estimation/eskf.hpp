@@ -89,6 +89,7 @@ struct IntegrityConfig {
 struct EskfConfig {
   ImuNoise imu;
   HeadingBiasNoise heading_bias;
+  VoScaleNoise vo_scale;
   GapNoise gap;
   double max_imu_step_s = 0.05;      // longer IMU gaps are bridged at constant velocity (GapNoise)
   double imu_wait_s = 0.5;           // a measurement this far ahead of the IMU drives the clock itself
@@ -179,9 +180,11 @@ class Eskf {
   FusionOutcome fuse_altitude(double t_s, double alt_m);
   FusionOutcome fuse_satellite(double t_s, const geo::LatLon& position, const Eigen::Matrix2d& cov_ne_m2);
   FusionOutcome fuse_position_ne(double t_s, const Eigen::Vector2d& p_ne_m, const Eigen::Matrix2d& cov_ne_m2);
-  // VO: ground-plane displacement p_ne(t1) - p_ne(t0). t0 should be a time given to mark_frame
-  // (or on_vo creates the clone itself when t0 is still in the history).
-  FusionOutcome fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m, const Eigen::Matrix2d& cov_ne_m2);
+  // VO: ground-plane displacement p_ne(t1) - p_ne(t0), rotated into NED with the AHRS yaw minus
+  // heading_offset_rad (the heading bias the caller corrected; the model is eskf_measurements.hpp's).
+  // t0 should be a time given to mark_frame (or fuse_vo creates the clone while t0 is in the history).
+  FusionOutcome fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m, const Eigen::Matrix2d& cov_ne_m2,
+                        double heading_offset_rad = 0.0);
   FusionOutcome fuse_hint(double t_s, const geo::LatLon& position, double sigma_h_m);
   // The true heading (yaw, rad) at a keyframe time, measured by the satellite matcher.
   FusionOutcome fuse_heading(double t_s, double yaw_rad, double sigma_rad);
@@ -195,6 +198,9 @@ class Eskf {
   // The AHRS heading bias (autopilot yaw minus true yaw) and its 1-sigma, rad.
   double ahrs_yaw_bias_rad() const { return core_.x.b_ahrs_yaw_rad; }
   double ahrs_yaw_bias_sigma_rad() const;
+  // VO's scale (its measured ground displacement over the true one) and its 1-sigma.
+  double vo_scale() const { return core_.x.k_vo; }
+  double vo_scale_sigma() const;
   ErrCov covariance() const { return core_.p.topLeftCorner<err::kSize, err::kSize>(); }
   const AugCov& augmented_covariance() const { return core_.p; }
   // Horizontal position covariance (north, east), m^2.

@@ -29,7 +29,7 @@ NavEstimate EskfEstimator::estimate_at(double t_s) const {
 }
 
 eskf::FusionOutcome EskfEstimator::on_vo(const VoDisplacement& vo) {
-  return filter_.fuse_vo(vo.t0_s, vo.t1_s, vo.d_ne_m, vo.cov_ne_m2);
+  return filter_.fuse_vo(vo.t0_s, vo.t1_s, vo.d_ne_m, vo.cov_ne_m2, vo.heading_offset_rad);
 }
 
 eskf::FusionOutcome EskfEstimator::on_sat_fix(const SatFix& fix) {

@@ -14,12 +14,15 @@ namespace orthonav::estimation {
 
 // Ground-plane displacement p_ne(t1) - p_ne(t0) in local NED metres, with its 2x2 covariance.
 // t0 and t1 are camera-frame times as passed to on_frame (t0 may be any time still in the
-// filter's history: the clone is then made retroactively).
+// filter's history: the clone is then made retroactively). heading_offset_rad: the AHRS heading
+// bias the displacement was rotated into NED with (the filter's estimate then; 0 for the raw
+// AHRS yaw), so the filter can model the heading error left in it.
 struct VoDisplacement {
   double t0_s = 0.0;
   double t1_s = 0.0;
   Eigen::Vector2d d_ne_m = Eigen::Vector2d::Zero();
   Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity();
+  double heading_offset_rad = 0.0;
 };
 
 // A satellite-match position measured at frame time t_s (may arrive up to history_s late).

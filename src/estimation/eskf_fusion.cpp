@@ -76,6 +76,7 @@ void Eskf::repair_covariance(Core& c) const {
     d.segment<3>(err::kBg.offset).setConstant(config_.imu.gyro_bias_initial_sigma_radps *
                                               config_.imu.gyro_bias_initial_sigma_radps);
     d(err::kBy.offset) = config_.heading_bias.initial_sigma_rad * config_.heading_bias.initial_sigma_rad;
+    d(err::kK.offset) = config_.vo_scale.initial_sigma * config_.vo_scale.initial_sigma;
     c.p = d.asDiagonal();
     for (CloneSlot& s : c.clones) s.active = false;
     repaired = true;
@@ -220,7 +221,7 @@ FusionOutcome Eskf::apply_vo(Core& c, const MeasurementRecord& r) {
     return FusionOutcome::kRejectedNoClone;
   }
   const Eigen::Vector2d z = r.z.head<2>();
-  const Linearized<2> lin = vo_displacement_model(c.x, c.clones, slot, z, r.r, r.t_s - c.t_s);
+  const Linearized<2> lin = vo_displacement_model(c.x, c.clones, slot, z, r.r, r.t_s - c.t_s, r.z(2));
   FusionOutcome o =
       kalman_update<2>(c, AidKind::kVisualOdometry, lin.y, lin.h, lin.r, z, r.t_s, config_.vo.aid.gate_enabled);
   if (o == FusionOutcome::kRejectedGate) aid_on_outcome(s, config_.vo.aid, r.t_s, o);

@@ -105,7 +105,7 @@ struct MeasurementRecord {
   uint64_t seq = 0;         // arrival order (last tie-break)
   bool processed = false;   // events are reported the first time only
   FusionOutcome outcome = FusionOutcome::kNone;
-  Eigen::Vector3d z = Eigen::Vector3d::Zero();      // rpy rad | alt m | lat, lon deg | VO d_ne m | yaw rad
+  Eigen::Vector3d z = Eigen::Vector3d::Zero();      // rpy rad | alt m | lat, lon deg | VO d_ne m, heading offset rad | yaw rad
   Eigen::Matrix2d r = Eigen::Matrix2d::Zero();      // 2x2 covariance (NE models), m^2 | (0,0): yaw variance, rad^2
   double t0_s = 0.0;                                // VO interval start
 };

@@ -39,11 +39,12 @@ void Eskf::step(Core& c, const ImuRecord& next) const {
   if (dt > 0.0) {
     if (c.aligned && c.imu.has_sample && dt <= config_.max_imu_step_s) {
       // Covariance first: F is evaluated at the state before the step.
-      propagate_covariance(c.p, c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt, config_.imu, config_.heading_bias);
+      propagate_covariance(c.p, c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt, config_.imu, config_.heading_bias,
+                           config_.vo_scale);
       c.x = propagate_nominal(c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt);
     } else {
       c.x = propagate_gap_nominal(c.x, dt);
-      propagate_gap_covariance(c.p, dt, config_.gap, config_.heading_bias);
+      propagate_gap_covariance(c.p, dt, config_.gap, config_.heading_bias, config_.vo_scale);
     }
   }
   c.t_s = next.t_s;
@@ -226,9 +227,10 @@ FusionOutcome Eskf::fuse_position_ne(double t_s, const Eigen::Vector2d& p_ne_m, 
 }
 
 FusionOutcome Eskf::fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m,
-                            const Eigen::Matrix2d& cov_ne_m2) {
+                            const Eigen::Matrix2d& cov_ne_m2, double heading_offset_rad) {
   Eigen::Matrix2d r_ne = cov_ne_m2;
   if (!std::isfinite(t0_s) || !std::isfinite(t1_s) || !(t1_s > t0_s) || !d_ne_m.allFinite() ||
+      !std::isfinite(heading_offset_rad) || std::abs(heading_offset_rad) > 1.0 ||
       !sanitize_cov2(r_ne, config_.vo.min_sigma_m)) {
     ++counters_.inputs_dropped;
     return FusionOutcome::kRejectedInvalid;
@@ -251,7 +253,7 @@ FusionOutcome Eskf::fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_n
   r.kind = RecordKind::kVisualOdometry;
   r.t_s = t1_s;
   r.t0_s = t0_s;
-  r.z << d_ne_m, 0.0;
+  r.z << d_ne_m, heading_offset_rad;
   r.r = r_ne;
   return submit(r);
 }

@@ -79,18 +79,37 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
   return out;
 }
 
-Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s) {
-  return position_ne_h(x, tau1_s) - clones[slot].p_ne_m;
+namespace {
+
+Eigen::Matrix2d rot_ne(double a) {
+  Eigen::Matrix2d r;
+  r << std::cos(a), -std::sin(a), std::sin(a), std::cos(a);
+  return r;
+}
+
+}  // namespace
+
+Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s,
+                           double heading_offset_used_rad) {
+  const double a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
+  return x.k_vo * rot_ne(a) * (position_ne_h(x, tau1_s) - clones[slot].p_ne_m);
 }
 
 Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones, int slot, const Vector2d& z_ne_m,
-                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s) {
+                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s, double heading_offset_used_rad) {
   Linearized<2> out;
   if (slot < 0 || slot >= kMaxClones || !clones[slot].active) return out;
-  out.y = z_ne_m - vo_displacement_h(x, clones, slot, tau1_s);
-  out.h.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
-  out.h.block<2, 2>(0, err::kV.offset) = tau1_s * Eigen::Matrix2d::Identity();
-  out.h.block<2, 2>(0, clone_slice(slot).offset) = -Eigen::Matrix2d::Identity();
+  out.y = z_ne_m - vo_displacement_h(x, clones, slot, tau1_s, heading_offset_used_rad);
+  const double k = x.k_vo, a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
+  const Eigen::Matrix2d r = rot_ne(a);
+  Eigen::Matrix2d dr;  // d Rz / da
+  dr << -std::sin(a), -std::cos(a), std::cos(a), -std::sin(a);
+  const Vector2d d = position_ne_h(x, tau1_s) - clones[slot].p_ne_m;
+  out.h.block<2, 2>(0, err::kP.offset) = k * r;
+  out.h.block<2, 2>(0, err::kV.offset) = k * tau1_s * r;
+  out.h.block<2, 2>(0, clone_slice(slot).offset) = -k * r;
+  out.h.block<2, 1>(0, err::kBy.offset) = k * dr * d;
+  out.h.block<2, 1>(0, err::kK.offset) = r * d;
   out.r = r_ne_m2;
   out.ok = true;
   return out;

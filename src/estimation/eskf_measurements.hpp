@@ -50,10 +50,17 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
                                 double tau_s);
 
 // --- Visual odometry: ground-plane displacement over [t0, t1] ---
-// z = p_ne(t1) - p_ne(t0); h = (p_ne + tau1 v_ne) - clone_k, clone_k the clone of p_ne(t0).
-Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s);
+// VO measures the displacement in the camera's heading frame, scaled by k (its focal and height
+// errors), and the caller rotates it into NED with the AHRS yaw minus the heading bias b_used it
+// corrected. The AHRS yaw is the true yaw plus b, so the rotation it used is off by a = b - b_used:
+//   z = k Rz(a) (p_ne(t1) - p_ne(t0)),  Rz(a) = [cos a, -sin a; sin a, cos a] on (north, east);
+//   h = k Rz(a) D,  D = (p_ne + tau1 v_ne) - clone_k,  clone_k the clone of p_ne(t0).
+// H: dp -> k Rz, dv -> k tau1 Rz, clone_k -> -k Rz, db_yaw -> k Rz' D, dk -> Rz D. So a fix at each end
+// of a VO chain observes the heading bias (cross-track) and the scale (along-track).
+Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s,
+                           double heading_offset_used_rad);
 Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones, int slot, const Vector2d& z_ne_m,
-                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s);
+                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s, double heading_offset_used_rad);
 
 // --- Clone creation: c = p_ne + tau v_ne, as a linear function of the error state ---
 Eigen::Matrix<double, kCloneDim, kAugSize> clone_jacobian(double tau_s);

@@ -52,7 +52,7 @@ ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, 
   return f;
 }
 
-ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, double dt_s) {
+ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const VoScaleNoise& scale, double dt_s) {
   const double qa = n.accel_noise_density_mps2_per_rthz * n.accel_noise_density_mps2_per_rthz;
   const double qg = n.gyro_noise_density_radps_per_rthz * n.gyro_noise_density_radps_per_rthz;
   const double qba = n.accel_bias_random_walk_mps2_per_rts * n.accel_bias_random_walk_mps2_per_rts;
@@ -68,20 +68,21 @@ ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, double 
   q.block<3, 3>(err::kBa.offset, err::kBa.offset) = qba * dt_s * i3;
   q.block<3, 3>(err::kBg.offset, err::kBg.offset) = qbg * dt_s * i3;
   q(err::kBy.offset, err::kBy.offset) = heading.random_walk_rad_per_rts * heading.random_walk_rad_per_rts * dt_s;
+  q(err::kK.offset, err::kK.offset) = scale.random_walk_per_rts * scale.random_walk_per_rts * dt_s;
   return q;
 }
 
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
                           const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
-                          const HeadingBiasNoise& heading) {
+                          const HeadingBiasNoise& heading, const VoScaleNoise& scale) {
   constexpr int n = kAugSize;
   constexpr int P = err::kP.offset, V = err::kV.offset, T = err::kTheta.offset, A = err::kBa.offset,
-                G = err::kBg.offset, Y = err::kBy.offset;
+                G = err::kBg.offset, Y = err::kBy.offset, K = err::kK.offset;
   const TransitionBlocks b = transition_blocks(x, gyro_meas_radps, accel_meas_mps2, dt_s);
   const double h = 0.5 * dt_s * dt_s;
   const Eigen::Matrix3d p_th = h * b.a_theta, p_ba = h * b.a_ba, v_th = dt_s * b.a_theta, v_ba = dt_s * b.a_ba;
 
-  // Rows: M = F * P[0:16, :] (all augmented columns, so the clone cross-covariance follows too).
+  // Rows: M = F * P[0:17, :] (all augmented columns, so the clone cross-covariance follows too).
   Eigen::Matrix<double, err::kSize, n> m;
   m.middleRows<3>(P) = p.middleRows<3>(P) + dt_s * p.middleRows<3>(V) + p_th * p.middleRows<3>(T) +
                        p_ba * p.middleRows<3>(A);
@@ -90,6 +91,7 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   m.middleRows<3>(A) = p.middleRows<3>(A);
   m.middleRows<3>(G) = p.middleRows<3>(G);
   m.middleRows<1>(Y) = p.middleRows<1>(Y);
+  m.middleRows<1>(K) = p.middleRows<1>(K);
 
   // Columns of the filter block: P_xx = M_xx * F^T.
   const auto mx = m.leftCols<err::kSize>();
@@ -102,7 +104,8 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   pxx.middleCols<3>(A) = mx.middleCols<3>(A);
   pxx.middleCols<3>(G) = mx.middleCols<3>(G);
   pxx.middleCols<1>(Y) = mx.middleCols<1>(Y);
-  pxx += process_noise(noise, heading, dt_s);
+  pxx.middleCols<1>(K) = mx.middleCols<1>(K);
+  pxx += process_noise(noise, heading, scale, dt_s);
 
   p.topLeftCorner<err::kSize, err::kSize>() = 0.5 * (pxx + pxx.transpose());
   constexpr int nc = n - err::kSize;
@@ -116,7 +119,8 @@ NominalState propagate_gap_nominal(const NominalState& x, double dt_s) {
   return y;
 }
 
-void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading) {
+void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading,
+                              const VoScaleNoise& scale) {
   // F: dp' = dp + dt dv (everything else held); Q: unknown acceleration and rotation rate held over dt.
   AugCov f = AugCov::Identity();
   f.block<3, 3>(err::kP.offset, err::kV.offset) = dt_s * Eigen::Matrix3d::Identity();
@@ -131,6 +135,7 @@ void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, con
     p(err::kTheta.offset + i, err::kTheta.offset + i) += qr * dt_s * dt_s;
   }
   p(err::kBy.offset, err::kBy.offset) += heading.random_walk_rad_per_rts * heading.random_walk_rad_per_rts * dt_s;
+  p(err::kK.offset, err::kK.offset) += scale.random_walk_per_rts * scale.random_walk_per_rts * dt_s;
   symmetrize(p);
 }
 

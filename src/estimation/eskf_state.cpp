@@ -17,6 +17,7 @@ NominalVector to_vector(const NominalState& x) {
   v.segment<3>(nominal::kBa.offset) = x.b_accel_mps2;
   v.segment<3>(nominal::kBg.offset) = x.b_gyro_radps;
   v(nominal::kBy.offset) = x.b_ahrs_yaw_rad;
+  v(nominal::kK.offset) = x.k_vo;
   return v;
 }
 
@@ -30,6 +31,7 @@ NominalState from_vector(const NominalVector& v) {
   x.b_accel_mps2 = v.segment<3>(nominal::kBa.offset);
   x.b_gyro_radps = v.segment<3>(nominal::kBg.offset);
   x.b_ahrs_yaw_rad = v(nominal::kBy.offset);
+  x.k_vo = v(nominal::kK.offset);
   return x;
 }
 
@@ -42,6 +44,7 @@ NominalState inject(const NominalState& x, const ErrVector& dx) {
   y.b_accel_mps2 = x.b_accel_mps2 + dx.segment<3>(err::kBa.offset);
   y.b_gyro_radps = x.b_gyro_radps + dx.segment<3>(err::kBg.offset);
   y.b_ahrs_yaw_rad = x.b_ahrs_yaw_rad + dx(err::kBy.offset);
+  y.k_vo = x.k_vo + dx(err::kK.offset);
   return y;
 }
 
@@ -53,6 +56,7 @@ ErrVector difference(const NominalState& a, const NominalState& b) {
   d.segment<3>(err::kBa.offset) = a.b_accel_mps2 - b.b_accel_mps2;
   d.segment<3>(err::kBg.offset) = a.b_gyro_radps - b.b_gyro_radps;
   d(err::kBy.offset) = a.b_ahrs_yaw_rad - b.b_ahrs_yaw_rad;
+  d(err::kK.offset) = a.k_vo - b.k_vo;
   return d;
 }
 

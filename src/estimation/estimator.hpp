@@ -41,6 +41,8 @@ struct InitialFix {
   std::optional<Eigen::Vector3d> accel_bias_mps2, gyro_bias_radps;
   // ...and the autopilot heading bias (its yaw minus true yaw) with its 1-sigma then, rad.
   std::optional<double> ahrs_yaw_bias_rad, ahrs_yaw_bias_sigma_rad;
+  // ...and VO's scale (measured displacement over true) with its 1-sigma then.
+  std::optional<double> vo_scale, vo_scale_sigma;
 };
 
 struct NavEstimate {

@@ -1,5 +1,5 @@
 // The sensor datasheet the filter assumes: IMU noise densities and bias behaviour, the autopilot's
-// attitude and heading-bias accuracy, the baro's. The filter uses these values only, never what a
+// attitude and heading-bias accuracy, the baro's, and how well the nav camera's scale is known. The filter uses these values only, never what a
 // flight's truth could teach it; another airframe or IMU needs another datasheet, not a rebuild
 // (config/sensor_file.hpp reads one from YAML).
 #pragma once
@@ -13,6 +13,7 @@ struct SensorDatasheet {
   eskf::HeadingBiasNoise heading_bias;
   double roll_pitch_sigma_rad = eskf::AttitudeAidConfig{}.sigma_roll_pitch_rad;
   double baro_sigma_m = eskf::AltitudeAidConfig{}.sigma_m;
+  eskf::VoScaleNoise vo_scale;
 };
 
 // Puts the datasheet into a filter configuration (the rest of it unchanged).
@@ -21,6 +22,7 @@ inline void apply(const SensorDatasheet& s, eskf::EskfConfig& e) {
   e.heading_bias = s.heading_bias;
   e.attitude.sigma_roll_pitch_rad = s.roll_pitch_sigma_rad;
   e.altitude.sigma_m = s.baro_sigma_m;
+  e.vo_scale = s.vo_scale;
 }
 
 }  // namespace orthonav::estimation

@@ -68,7 +68,12 @@ vision::HeightBelow NavPipeline::terrain_below(const geo::LatLon& nadir) const {
 
 geo::EulerRad NavPipeline::corrected_attitude() const {
   const double off = config_.correct_heading ? heading_offset_rad() : 0.0;
+  if (tilt_sigma_rad() >= 0.0) return {filter_tilt_->roll_rad, filter_tilt_->pitch_rad, attitude_->yaw_rad - off};
   return {attitude_->roll_rad, attitude_->pitch_rad, attitude_->yaw_rad - off};
+}
+
+double NavPipeline::tilt_sigma_rad() const {
+  return filter_tilt_ && attitude_ && filter_tilt_->t_s == attitude_->t_s ? filter_tilt_->sigma_rad : -1.0;
 }
 
 std::string NavPipeline::name() const {
@@ -81,7 +86,20 @@ void NavPipeline::on_imu(const estimation::ImuInput& imu) { filter_.on_imu(imu);
 
 void NavPipeline::on_attitude(const estimation::AttitudeInput& att) {
   filter_.on_attitude(att);
-  if (std::isfinite(att.roll_rad) && std::isfinite(att.pitch_rad) && std::isfinite(att.yaw_rad)) attitude_ = att;
+  if (!(std::isfinite(att.roll_rad) && std::isfinite(att.pitch_rad) && std::isfinite(att.yaw_rad))) return;
+  attitude_ = att;
+  // The filter's tilt stands for this sample only while the filter is at its time (IMU-rate epochs);
+  // otherwise the sample is used as reported.
+  const estimation::eskf::Eskf& f = filter_.filter();
+  filter_tilt_.reset();
+  if (config_.filter_tilt && f.initialized() && f.aligned() && std::abs(f.time_s() - att.t_s) <= 0.02) {
+    const geo::EulerRad e = geo::euler_from_quat(f.state().q_body_to_ned);
+    const auto p = f.covariance();
+    constexpr int T = estimation::eskf::err::kTheta.offset;
+    const double sigma = std::sqrt(std::max({p(T, T), p(T + 1, T + 1), 0.0}));
+    if (std::isfinite(e.roll) && std::isfinite(e.pitch) && std::isfinite(sigma))
+      filter_tilt_ = FilterTilt{att.t_s, e.roll, e.pitch, sigma};
+  }
 }
 
 void NavPipeline::on_altitude(const estimation::AltitudeInput& alt) {
@@ -120,8 +138,10 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
     vf.t_s = frame.t_s;
     vf.image = frame.image;
     vf.attitude = corrected_attitude();
-    if (config_.correct_heading)
-      vf.heading_sigma_rad = std::hypot(heading_offset_sigma_rad(), config_.ahrs_yaw_white_sigma_rad);
+    // The heading bias left after the correction is a filter state in VO's measurement model (it
+    // turns a whole VO chain, so it is not frame-to-frame noise); VO carries only the white part.
+    vf.heading_sigma_rad = config_.ahrs_yaw_white_sigma_rad;
+    vf.attitude_sigma_rad = tilt_sigma_rad();
     const auto nadir = filter_.estimate_at(frame.t_s).position;
     vf.height_agl_m = height_agl_m(geo::LatLon{nadir.lat_deg, nadir.lon_deg});
     vf.height_below = terrain_below({nadir.lat_deg, nadir.lon_deg});
@@ -134,7 +154,9 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
     if (vo.valid) {
       ++stats_.vo_valid;
       stats_.vo_reacquired += vo.reacquired;
-      const auto outcome = filter_.on_vo({vo.t0_s, vo.t1_s, vo.displacement_ne_m, vo.cov_ne_m2});
+      // The bias used at t1 stands for the pair's: it changes by far less than its sigma per frame.
+      const double offset = config_.correct_heading ? heading_offset_rad() : 0.0;
+      const auto outcome = filter_.on_vo({vo.t0_s, vo.t1_s, vo.displacement_ne_m, vo.cov_ne_m2, offset});
       accepted(outcome) ? ++stats_.vo_fused : ++stats_.vo_rejected;
     }
     reloc_.on_vo(frame.t_s, vo.tracking_lost);

@@ -77,6 +77,10 @@ struct PipelineConfig {
   bool correct_heading = true;
   double matcher_yaw_sigma_rad = 0.0044;  // 0.25 deg: measured spread of the matcher's yaw error
   double ahrs_yaw_white_sigma_rad = 0.0175;  // 1 deg: the per-frame AHRS yaw noise the bias does not explain
+  // Roll and pitch for VO and the matcher from the filter (the AHRS fused with the gyros: at 800 m
+  // a 0.3 deg AHRS sample error shifts the ground 4 m, the filter's is several times smaller), when
+  // it has the attitude sample's time; false: the AHRS sample as reported.
+  bool filter_tilt = true;
   // A search that keeps failing may fail because the heading is further off than the filter
   // believes (compass-only heading after a start without GPS, magnetic interference: 5-10 deg is
   // common): once it has failed reloc.failures_to_request keyframes in a row, and no matcher
@@ -221,6 +225,8 @@ class NavPipeline final : public Navigator {
   void maybe_match(const CameraFrame& frame, bool vo_lost, double cell_coverage);
   // The autopilot attitude with the estimated heading offset removed.
   geo::EulerRad corrected_attitude() const;
+  // 1-sigma of corrected_attitude()'s roll/pitch when they come from the filter; < 0: the AHRS's.
+  double tilt_sigma_rad() const;
   // Height above ground over `where` (latest altitude minus the terrain there).
   double height_agl_m(const geo::LatLon& where);
   // The terrain around `nadir` as heights below the latest altitude (empty without a DEM).
@@ -236,6 +242,10 @@ class NavPipeline final : public Navigator {
   vision::ThermalLevel thermal_ = vision::ThermalLevel::kNormal;
   vision::Relocalizer reloc_;
   std::optional<estimation::AttitudeInput> attitude_;
+  struct FilterTilt {
+    double t_s, roll_rad, pitch_rad, sigma_rad;
+  };
+  std::optional<FilterTilt> filter_tilt_;  // the filter's roll/pitch at attitude_'s time
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;
   std::vector<MatchAttempt> attempts_;

@@ -20,6 +20,7 @@ struct VisualOdometry::State {
   double t_s = 0.0;
   geo::EulerRad attitude;
   double height_m = 0.0;
+  double attitude_sigma_rad = 0.0;
   HeightBelow height_below;  // the terrain around the previous frame's nadir (empty: flat)
   cv::Size size;
   std::vector<cv::Mat> pyramid;
@@ -144,6 +145,7 @@ struct FitContext {
   double gsd_proc_m = 0.0;       // ground size of a processing pixel at nadir
   double height_mean_m = 0.0;    // of the two frames
   double heading_sigma_rad = 0.0;
+  double tilt_var_m2 = 0.0;      // ground shift variance of both frames from their roll/pitch errors
 };
 
 // The aircraft displacement from point pairs on the ground (a: current frame, b: previous frame,
@@ -195,8 +197,7 @@ bool fit_ground_motion(const std::vector<cv::Point2f>& a, const std::vector<cv::
   const double sigma2 = res2 / std::max(1, 2 * n - 4);
   const double lever = spread2 > 0 ? centroid.squaredNorm() / (spread2 / n) : 1.0;
   const double var_fit = o.cov_inflation * sigma2 * (1.0 + lever) / n;
-  const double att = o.attitude_noise_rad * c.height_mean_m;
-  Eigen::Matrix2d cov_en = Eigen::Matrix2d::Identity() * (var_fit + 2 * att * att + std::pow(0.2 * c.gsd_proc_m, 2));
+  Eigen::Matrix2d cov_en = Eigen::Matrix2d::Identity() * (var_fit + c.tilt_var_m2 + std::pow(0.2 * c.gsd_proc_m, 2));
   cov_en += std::pow(o.height_sigma_rel, 2) * t_en * t_en.transpose();
   const Eigen::Vector2d across(-t_en.y(), t_en.x());
   cov_en += c.heading_sigma_rad * c.heading_sigma_rad * across * across.transpose();
@@ -212,6 +213,9 @@ bool fit_ground_motion(const std::vector<cv::Point2f>& a, const std::vector<cv::
 
 VoResult VisualOdometry::process(const VoFrame& frame) {
   const auto t_start = Clock::now();
+  auto frame_attitude_sigma = [this](const VoFrame& f) {
+    return f.attitude_sigma_rad >= 0 ? f.attitude_sigma_rad : o_.attitude_noise_rad;
+  };
   VoResult r;
   r.t1_s = frame.t_s;
   r.t0_s = s_->have ? s_->t_s : frame.t_s;
@@ -317,6 +321,8 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
       fc.gsd_proc_m = proj.nadir_gsd_m() / scale;
       fc.height_mean_m = 0.5 * (frame.height_agl_m + s_->height_m);
       fc.heading_sigma_rad = frame.heading_sigma_rad >= 0 ? frame.heading_sigma_rad : o_.heading_sigma_rad;
+      const double att1 = frame_attitude_sigma(frame) * frame.height_agl_m, att0 = s_->attitude_sigma_rad * s_->height_m;
+      fc.tilt_var_m2 = att1 * att1 + att0 * att0;
       Eigen::Vector2d t_en;
       motion_ok = fit_ground_motion(a, b, fc, o_, r, t_en);
       if (!motion_ok && o_.reacquire_features > 0) {
@@ -360,6 +366,7 @@ VoResult VisualOdometry::process(const VoFrame& frame) {
     s_->scale = scale;
     s_->attitude = frame.attitude;
     s_->height_m = frame.height_agl_m;
+    s_->attitude_sigma_rad = frame_attitude_sigma(frame);
     s_->height_below = frame.height_below;
     s_->t_s = frame.t_s;
     s_->have = true;

@@ -70,10 +70,13 @@ struct VoFrame {
   // The terrain around the nadir (heights below the camera, e.g. from a DEM): tracked points are
   // then placed on it, not on the plane at height_agl_m, so relief inside the frame does not scale
   // the displacement. Empty: flat ground.
-  HeightBelow height_below;
+  HeightBelow height_below = {};
   // 1-sigma error of attitude.yaw for this frame when the caller knows it (a corrected heading);
   // < 0: VoOptions::heading_sigma_rad.
   double heading_sigma_rad = -1.0;
+  // 1-sigma error of attitude.roll/pitch (e.g. a filter's, smoother than one AHRS sample);
+  // < 0: VoOptions::attitude_noise_rad.
+  double attitude_sigma_rad = -1.0;
 };
 
 struct VoResult {

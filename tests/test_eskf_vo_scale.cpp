@@ -1,0 +1,101 @@
+// VO's scale as an ESKF state: VO measures k times the true ground displacement (focal-length and
+// height errors); a fix at each end of a VO chain observes k along track. Over seeded runs the filter
+// learns a 2 % scale error to within 3 sigma, its NEES stays in band, and the position between fixes
+// is better than with the scale pinned at 1.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <random>
+
+#include "eskf_test_support.hpp"
+#include "estimation/chi_square.hpp"
+
+using namespace eskf_test;
+
+namespace {
+
+struct ScaleRun {
+  RunResult r;
+  double k = 1.0, k_sigma = 0.0;
+};
+
+// A 240 s flight with turns and wind: VO every frame, a satellite fix every 20 s (a VO chain of
+// ~500 m between them), VO's true scale k_true.
+ScaleRun fly(uint64_t seed, double k_true, const EskfConfig& config = matched_config()) {
+  static const Flight f = generate(mixed(240.0));
+  FilterRun fr(f, seed, config);
+  RunOptions o;
+  o.vo_sigma_m = 0.5;
+  o.vo_scale = k_true;
+  o.sat_every_s = 20.0;
+  o.sat_delay_s = 0.5;
+  o.eval_every_s = 2.0;
+  ScaleRun out;
+  out.r = fr(o);
+  out.k = fr.filter.vo_scale();
+  out.k_sigma = fr.filter.vo_scale_sigma();
+  return out;
+}
+
+double rms_error_after(const RunResult& r, double t_s) {
+  double s = 0.0;
+  int n = 0;
+  for (size_t k = 0; k < r.epochs.size(); ++k) {
+    if (r.epochs[k].t_s < t_s) continue;
+    s += r.horiz_error_m[k] * r.horiz_error_m[k];
+    ++n;
+  }
+  return n ? std::sqrt(s / n) : 0.0;
+}
+
+}  // namespace
+
+TEST(EskfVoScale, ATwoPercentScaleErrorIsLearnedBetweenFixes) {
+  // GIVEN VO 2 % long (one sigma of the datasheet's prior), fixes 20 s apart
+  const ScaleRun learned = fly(61, 1.02);
+  EskfConfig pinned = matched_config();
+  pinned.vo_scale.initial_sigma = 1e-6;  // the scale believed exactly 1
+  pinned.vo_scale.random_walk_per_rts = 0.0;
+  const ScaleRun fixed = fly(61, 1.02, pinned);
+  std::printf("[vo scale] true 1.020, estimate %.4f (sigma %.4f); position RMS after 60 s %.1f m (scale pinned: %.1f m)\n",
+              learned.k, learned.k_sigma, rms_error_after(learned.r, 60.0), rms_error_after(fixed.r, 60.0));
+  // THEN the scale is learned to within 3 sigma, far better than its 2 % prior...
+  EXPECT_LT(std::abs(learned.k - 1.02), 3.0 * learned.k_sigma);
+  EXPECT_LT(learned.k_sigma, 0.005);
+  // ...and the position between fixes is better than with the scale pinned
+  EXPECT_LT(rms_error_after(learned.r, 60.0), 0.8 * rms_error_after(fixed.r, 60.0));
+}
+
+TEST(EskfVoScale, NeesOfTheScaleIsInsideItsBand) {
+  // GIVEN 40 runs whose VO scale is drawn from the filter's own prior and held (the filter told so:
+  // no random walk)
+  constexpr int kRuns = 40;
+  EskfConfig cfg = matched_config();
+  cfg.vo_scale.random_walk_per_rts = 0.0;
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> nd(0.0, cfg.vo_scale.initial_sigma);
+  std::vector<std::vector<double>> nees_k;
+  for (int run = 0; run < kRuns; ++run) {
+    const ScaleRun s = fly(100 + run, 1.0 + nd(rng), cfg);
+    if (nees_k.empty()) nees_k.resize(s.r.epochs.size());
+    for (size_t k = 0; k < s.r.epochs.size() && k < nees_k.size(); ++k)
+      nees_k[k].push_back(nees(s.r.epochs[k], err::kK.offset, 1));
+  }
+  // THEN the NEES averaged over runs and epochs lies inside the chi-square 95 % band, and so does the
+  // run average at most epochs (neighbouring epochs are correlated, so not at 95 % of them)
+  const double lo = chi2_quantile(kRuns, 0.025) / kRuns, hi = chi2_quantile(kRuns, 0.975) / kRuns;
+  int inside = 0;
+  double total = 0.0;
+  for (const auto& v : nees_k) {
+    double m = 0.0;
+    for (double x : v) m += x;
+    m /= double(v.size());
+    total += m;
+    inside += m >= lo && m <= hi;
+  }
+  std::printf("[vo scale] NEES (%d runs, %zu epochs): mean %.2f (band %.2f-%.2f) inside %d/%zu\n", kRuns,
+              nees_k.size(), total / double(nees_k.size()), lo, hi, inside, nees_k.size());
+  EXPECT_GT(total / double(nees_k.size()), lo);
+  EXPECT_LT(total / double(nees_k.size()), hi);
+  EXPECT_GE(inside, int(0.75 * double(nees_k.size())));
+}
