@@ -173,6 +173,7 @@ SavedState sample_state(double wall) {
   s.accel_bias_mps2 = {0.01, -0.02, 0.03};
   s.gyro_bias_radps = {1e-4, -2e-4, 3e-4};
   s.heading_offset_rad = 0.035, s.heading_offset_sigma_rad = 0.004;
+  s.vo_scale = 0.987, s.vo_scale_sigma = 0.003;
   s.since_last_fix_s = 1.5;
   s.source = "sat";
   return s;
@@ -195,6 +196,8 @@ TEST(StateFile, RoundTripsExactlyAndLeavesNoTemporaryFile) {
   EXPECT_EQ(s.accel_bias_mps2, e.accel_bias_mps2);
   EXPECT_EQ(s.gyro_bias_radps, e.gyro_bias_radps);
   EXPECT_EQ(s.heading_offset_rad, e.heading_offset_rad);
+  EXPECT_EQ(s.vo_scale, e.vo_scale);
+  EXPECT_EQ(s.vo_scale_sigma, e.vo_scale_sigma);
   EXPECT_EQ(s.yaw_rad, e.yaw_rad);
   EXPECT_EQ(s.source, "sat");
   // Overwriting replaces it whole.

@@ -193,6 +193,7 @@ class NavPipeline final : public Navigator {
   // recovery passes a saved one in InitialFix.
   double heading_offset_rad() const { return filter_.filter().ahrs_yaw_bias_rad(); }
   double heading_offset_sigma_rad() const { return filter_.filter().ahrs_yaw_bias_sigma_rad(); }
+  double vo_scale_sigma() const { return filter_.filter().vo_scale_sigma(); }
   const estimation::EskfEstimator& filter() const { return filter_; }
   // Matches submitted or running (async) / waiting for delivery (in line).
   std::size_t matches_in_flight() const;

@@ -519,6 +519,8 @@ void Service::initialize(const StartPosition& s) {
     fix.gyro_bias_radps = restart_->gyro_bias_radps;
     fix.ahrs_yaw_bias_rad = restart_->heading_offset_rad;
     fix.ahrs_yaw_bias_sigma_rad = std::max(restart_->heading_offset_sigma_rad, 0.01);
+    fix.vo_scale = restart_->vo_scale;
+    fix.vo_scale_sigma = std::max(restart_->vo_scale_sigma, 0.002);
   }
   pipeline_->initialize(fix);
   if (last_att_) pipeline_->on_attitude({last_att_->t_s, last_att_->roll_rad, last_att_->pitch_rad, last_att_->yaw_rad});
@@ -720,6 +722,8 @@ void Service::save_state_if_due(double now, const estimation::eskf::GpsOutputSna
   st.gyro_bias_radps = x.b_gyro_radps;
   st.heading_offset_rad = pipeline_->heading_offset_rad();
   st.heading_offset_sigma_rad = pipeline_->heading_offset_sigma_rad();
+  st.vo_scale = x.k_vo;
+  st.vo_scale_sigma = pipeline_->vo_scale_sigma();
   st.source = out.source;
   const auto& attempts = pipeline_->match_attempts();
   for (auto it = attempts.rbegin(); it != attempts.rend(); ++it)
