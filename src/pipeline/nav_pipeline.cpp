@@ -228,7 +228,8 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
     req.attitude = attitude;
     req.height_agl_m = height_agl_m(region.center);  // the terrain under this hypothesis
     req.height_below = terrain_below(region.center);
-    req.attitude_sigma_rad = config_.attitude_sigma_rad;
+    // The tilt's error moves the fix by height x error: the filter's when the tilt is the filter's.
+    req.attitude_sigma_rad = tilt_sigma_rad() >= 0.0 ? tilt_sigma_rad() : config_.attitude_sigma_rad;
     req.yaw_sigma_rad = sweep_wide && region.offset_m == 0.0 ? std::max(yaw_sigma_rad, config_.search_yaw_sigma_rad)
                                                               : yaw_sigma_rad;
     req.predicted = region.center;

@@ -53,7 +53,7 @@ struct PipelineConfig {
   // predicted position (ground_elevation_m where the DEM has no height).
   std::shared_ptr<const maps::Dem> dem;
   double match_latency_s = 0.5;      // frame capture -> fix reaches the filter
-  double attitude_sigma_rad = 0.005; // autopilot roll/pitch accuracy, enters the fix covariance
+  double attitude_sigma_rad = 0.005; // autopilot roll/pitch accuracy, enters the fix covariance (unless filter_tilt)
   // The map's own georeference error per axis, which a map-anchored estimate carries however many
   // fixes it has (EskfConfig output.reference_sigma_m, set from this when there is a map). 2.5 m:
   // a stated 5 m CE90 (NAIP's 6 m at 95 %, commercial orthos 3-5 m CE90) as a per-axis sigma; a
