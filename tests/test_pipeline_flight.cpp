@@ -153,3 +153,38 @@ TEST(PipelineFlight, ATwelveDegreeHeadingErrorIsFoundByTheSearchsHeadingSweep) {
   EXPECT_GE(twelve.score.within_20m, none.score.within_20m - 0.05);
   EXPECT_LE(twelve.score.median_m, none.score.median_m + 2.0);
 }
+
+namespace {
+
+// VO alone (no map) on a 60 s flight 800 m above Ftan: the error the estimate gathers.
+score::Score fly_vo_only(bool filter_tilt) {
+  const fs::path dir = fs::temp_directory_path() /
+                       ("orthonav_tilt_flight_" + std::to_string(::getpid()) + "_" + std::to_string(int(filter_tilt)));
+  sim::SimConfig cfg = ftan_flight(31, 60.0, dir / "dataset");
+  cfg.altitude_agl_m = 800.0;
+  sim::simulate(cfg);
+  const dataset::Dataset ds = dataset::load_dataset(dir / "dataset");
+  pipeline::PipelineConfig pc;
+  pc.camera = ds.flight.camera;
+  pc.ground_elevation_m = ds.flight.ground_elevation_m;
+  pc.filter_tilt = filter_tilt;
+  pipeline::NavPipeline nav(pc, nullptr);
+  const replay::RunResult run = replay::run(ds, nav);
+  const score::Score s = score::compute_score(run.estimates, dataset::load_truth(dir / "dataset"), run.timings);
+  fs::remove_all(dir);
+  return s;
+}
+
+}  // namespace
+
+TEST(PipelineFlight, TheFiltersTiltKeepsVoSteadierThanOneAhrsSample) {
+  // GIVEN the autopilot's roll and pitch with 0.3 deg of noise per sample (the simulator's), 800 m up,
+  // where that moves the ground under the camera by 4 m, and VO the only aid
+  const score::Score ahrs = fly_vo_only(false), filter = fly_vo_only(true);
+  for (const auto* s : {&ahrs, &filter})
+    std::printf("[tilt] %s: median %.1f m, max %.1f m, calib %.0f / %.0f %%\n", s == &ahrs ? "AHRS sample" : "filter's",
+                s->median_m, s->max_m, 100 * s->calib_1x, 100 * s->calib_2x);
+  // THEN VO on the filter's tilt (the AHRS fused with the gyros) drifts less, and says so honestly
+  EXPECT_LT(filter.max_m, 0.8 * ahrs.max_m);
+  EXPECT_GE(filter.calib_2x, 0.85);
+}
