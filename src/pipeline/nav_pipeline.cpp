@@ -73,7 +73,7 @@ geo::EulerRad NavPipeline::corrected_attitude() const {
 }
 
 double NavPipeline::tilt_sigma_rad() const {
-  return filter_tilt_ && attitude_ && filter_tilt_->t_s == attitude_->t_s ? filter_tilt_->sigma_rad : -1.0;
+  return filter_tilt_ ? filter_tilt_->sigma_rad : -1.0;  // reset with every new attitude_
 }
 
 std::string NavPipeline::name() const {
@@ -98,7 +98,7 @@ void NavPipeline::on_attitude(const estimation::AttitudeInput& att) {
     constexpr int T = estimation::eskf::err::kTheta.offset;
     const double sigma = std::sqrt(std::max({p(T, T), p(T + 1, T + 1), 0.0}));
     if (std::isfinite(e.roll) && std::isfinite(e.pitch) && std::isfinite(sigma))
-      filter_tilt_ = FilterTilt{att.t_s, e.roll, e.pitch, sigma};
+      filter_tilt_ = FilterTilt{e.roll, e.pitch, sigma};
   }
 }
 

@@ -244,7 +244,7 @@ class NavPipeline final : public Navigator {
   vision::Relocalizer reloc_;
   std::optional<estimation::AttitudeInput> attitude_;
   struct FilterTilt {
-    double t_s, roll_rad, pitch_rad, sigma_rad;
+    double roll_rad, pitch_rad, sigma_rad;
   };
   std::optional<FilterTilt> filter_tilt_;  // the filter's roll/pitch at attitude_'s time
   std::optional<estimation::AltitudeInput> altitude_;
