@@ -178,6 +178,13 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
   EXPECT_EQ(f.status["estimator"]["init_source"], "autopilot GPS_RAW_INT");
   EXPECT_GT(f.status["estimator"]["nav"]["fixes_fused"].get<int>(), 20);
   EXPECT_EQ(f.status["fc"]["ingest"]["imu_msgid"], 27);  // HIGHRES_IMU refused: RAW_IMU, as on ArduPlane
+  // Live, VO and the matcher take roll/pitch from the filter only when it is at the ATTITUDE sample's
+  // time: RAW_IMU and ATTITUDE must arrive interleaved for that (replay always has it).
+  const auto& nav = f.status["estimator"]["nav"];
+  const long tilt_filter = nav.value("tilt_from_filter", 0L), tilt_autopilot = nav.value("tilt_from_autopilot", 0L);
+  std::printf("[closed loop demo] roll/pitch from the filter on %ld frames, from the autopilot's sample on %ld\n",
+              tilt_filter, tilt_autopilot);
+  EXPECT_GE(tilt_filter, 9 * tilt_autopilot) << "live, the filter's tilt is rarely at the attitude sample's time";
   // The lifecycle through the flight, as a table: the 6 s outage is the autopilot lost, then back.
   bool lost = false, back = false;
   std::printf("[closed loop demo] lifecycle:\n| t (s) | from | to | reason |\n|---|---|---|---|\n");

@@ -62,7 +62,8 @@ void print_report(const replay::ReplayReport& report) {
   if (report.vo) {
     const auto& v = *report.vo;
     std::cout << "visual odometry: " << v.valid << " of " << v.frames << " frames (" << v.reacquired
-              << " re-acquired by feature matching), " << v.lost << " lost, " << v.fused << " fused\n";
+              << " re-acquired by feature matching), " << v.lost << " lost, " << v.fused << " fused; roll/pitch from the filter on "
+              << v.tilt_from_filter << ", from the autopilot on " << v.tilt_from_autopilot << "\n";
   }
   if (report.fixes) {
     const auto& f = *report.fixes;

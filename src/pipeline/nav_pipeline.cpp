@@ -142,6 +142,7 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
     // turns a whole VO chain, so it is not frame-to-frame noise); VO carries only the white part.
     vf.heading_sigma_rad = config_.ahrs_yaw_white_sigma_rad;
     vf.attitude_sigma_rad = tilt_sigma_rad();
+    ++(vf.attitude_sigma_rad >= 0.0 ? stats_.tilt_from_filter : stats_.tilt_from_autopilot);
     const auto nadir = filter_.estimate_at(frame.t_s).position;
     vf.height_agl_m = height_agl_m(geo::LatLon{nadir.lat_deg, nadir.lon_deg});
     vf.height_below = terrain_below({nadir.lat_deg, nadir.lon_deg});

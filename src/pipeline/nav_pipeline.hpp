@@ -116,6 +116,9 @@ struct PipelineStats {
   long dem_misses = 0;  // frames where the DEM had no height under the prediction
   long matches_dropped = 0;  // async: pushed out of the worker's queue by newer keyframes
   long thermal_skipped = 0;  // frames not matched because of the thermal policy (critical)
+  // Frames whose roll/pitch for VO and the matcher came from the filter, or (the filter was not at the
+  // attitude sample's time, or not aligned yet) from the autopilot's sample as reported.
+  long tilt_from_filter = 0, tilt_from_autopilot = 0;
   double vo_ms_total = 0.0, vo_ms_max = 0.0;
   double match_ms_total = 0.0, match_ms_max = 0.0;
 };

@@ -313,7 +313,8 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   report.estimator_name = navigator->name();
   if (nav) {
     const auto& st = nav->stats();
-    report.vo = VoSummary{st.frames, st.vo_valid, st.vo_reacquired, st.vo_lost, st.vo_fused};
+    report.vo = VoSummary{st.frames, st.vo_valid, st.vo_reacquired, st.vo_lost, st.vo_fused, st.tilt_from_filter,
+                          st.tilt_from_autopilot};
   }
 
   // Truth is read only now, after the estimator is done with the flight.

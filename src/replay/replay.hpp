@@ -72,6 +72,7 @@ struct FixSummary {
 // Visual odometry over the replay (frames with a camera attitude and height).
 struct VoSummary {
   long frames = 0, valid = 0, reacquired = 0, lost = 0, fused = 0;
+  long tilt_from_filter = 0, tilt_from_autopilot = 0;  // where VO's roll/pitch came from
 };
 
 struct ReplayReport {

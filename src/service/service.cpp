@@ -817,6 +817,8 @@ void Service::after_step(double now) {
                         {"matches_tried", st.matches_tried},
                         {"matches_dropped", st.matches_dropped},
                         {"thermal_skipped", st.thermal_skipped},
+                        {"tilt_from_filter", st.tilt_from_filter},
+                        {"tilt_from_autopilot", st.tilt_from_autopilot},
                         {"fixes_fused", st.fixes_fused},
                         {"fixes_rejected", st.fixes_rejected},
                         {"relocalization_requests", st.relocalization_requests},
