@@ -54,7 +54,6 @@ TEST(EskfFlight, ImuOnlyErrorGrowsAndStaysInsideTheReportedCovariance) {
     double sigma_10 = 0.0, sigma_end = 0.0, err_end = 0.0;
     for (uint64_t seed = 1; seed <= 4; ++seed) {
       FilterRun fr(f, seed * 1000 + 17);
-      Eskf& filter = fr.filter;
       RunOptions o;
       o.eval_every_s = 2.0;
       // WHEN it dead-reckons for 90 s
@@ -111,7 +110,6 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
   std::vector<std::vector<double>> nees_full, nees_pos;
   for (int i = 0; i < runs; ++i) {
     FilterRun fr(f, 5000 + i);
-    Eskf& filter = fr.filter;
     RunOptions o;
     o.init_sigma_h_m = 10.0;
     o.sat_every_s = 1.0;

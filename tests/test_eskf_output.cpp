@@ -20,7 +20,6 @@ TEST(EskfOutput, HorizontalAccuracyIsCalibratedToTheDrmsConvention) {
   const Flight f = generate(mixed(90.0));
   for (int i = 0; i < 40; ++i) {
     FilterRun fr(f, 900 + i);
-    Eskf& filter = fr.filter;
     RunOptions o;
     o.init_sigma_h_m = 20.0;
     if (i < 30) {
