@@ -316,5 +316,51 @@ TEST(SimOutput, UnknownSensorsAreDrawnFromTheirRangesAndNotToldToTheEstimator) {
   for (const fs::path& d : {c.out_dir, u.out_dir}) fs::remove_all(d);
 }
 
+TEST(SimOutput, AttitudeErrorsTurnTheCameraAndTheReportedTiltOnly) {
+  // A camera mounted 1 deg nose-up on a level aircraft flying east at 500 m sees, at its principal
+  // point, the ground 500 tan(1 deg) = 8.73 m ahead, east (hand-computed), not below it
+  const geo::CameraModel cam = make_nadir_camera(960, 720, 60.0, {0.0, 0.0, 0.0, 0.0, 0.0});
+  AttitudeErrors a;
+  a.mount_error = {0.0, geo::deg2rad(1.0), 0.0};
+  const Eigen::Quaterniond level_east = geo::quat_from_euler({0.0, 0.0, geo::deg2rad(90.0)});
+  const auto g = ground_point(cam, camera_pose(cam, {0.0, 0.0, -500.0}, level_east * a.q_mount_error()),
+                              {cam.cx_px, cam.cy_px}, 0.0);
+  ASSERT_TRUE(g);
+  EXPECT_NEAR(g->x(), 0.0, 1e-6);
+  EXPECT_NEAR(g->y(), 500.0 * std::tan(geo::deg2rad(1.0)), 1e-6);
+  // Drawn per flight from sigma, reproducibly
+  const AttitudeErrors drawn = AttitudeErrors::draw(0.5, 42);
+  EXPECT_EQ(drawn.describe(), AttitudeErrors::draw(0.5, 42).describe());
+  EXPECT_NEAR(geo::rad2deg(drawn.sigma_rad), 0.5, 1e-12);
+  EXPECT_LT(std::abs(geo::rad2deg(drawn.mount_error.pitch)), 2.5);  // 5 sigma
+
+  // A flight with them keeps its truth, IMU and reported heading and altitude; its frames and reported
+  // roll/pitch differ, and the notes say what was drawn
+  SimConfig c = small_config(temp_dir("aligned"), 4);
+  simulate(c);
+  SimConfig u = c;
+  u.out_dir = temp_dir("misaligned");
+  u.attitude_error_deg = 1.0;
+  simulate(u);
+  EXPECT_EQ(slurp(c.out_dir / "truth.csv"), slurp(u.out_dir / "truth.csv"));
+  EXPECT_EQ(slurp(c.out_dir / "imu.csv"), slurp(u.out_dir / "imu.csv"));
+  EXPECT_NE(slurp(c.out_dir / "frames/000005.jpg"), slurp(u.out_dir / "frames/000005.jpg"));
+  const dataset::Dataset x = dataset::load_dataset(c.out_dir), y = dataset::load_dataset(u.out_dir);
+  ASSERT_EQ(x.frames.size(), y.frames.size());
+  double max_tilt_diff_deg = 0.0;
+  for (std::size_t i = 0; i < x.frames.size(); ++i) {
+    EXPECT_EQ(x.frames[i].yaw_deg, y.frames[i].yaw_deg);
+    EXPECT_EQ(x.frames[i].alt_m, y.frames[i].alt_m);
+    ASSERT_TRUE(x.frames[i].roll_deg && y.frames[i].roll_deg && x.frames[i].pitch_deg && y.frames[i].pitch_deg);
+    max_tilt_diff_deg = std::max({max_tilt_diff_deg, std::abs(*x.frames[i].roll_deg - *y.frames[i].roll_deg),
+                                  std::abs(*x.frames[i].pitch_deg - *y.frames[i].pitch_deg)});
+  }
+  EXPECT_GT(max_tilt_diff_deg, 0.01);
+  EXPECT_NE(y.flight.notes.find("attitude errors: " + AttitudeErrors::draw(1.0, derive_seed(4, "camera-mount")).describe()),
+            std::string::npos)
+      << y.flight.notes;
+  for (const fs::path& d : {c.out_dir, u.out_dir}) fs::remove_all(d);
+}
+
 }  // namespace
 }  // namespace orthonav::sim

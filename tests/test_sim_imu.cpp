@@ -172,6 +172,38 @@ TEST(SimTelemetry, ReportedAttitudeNoiseMatchesModel) {
   EXPECT_NEAR(std::sqrt(sb / n), 0.5, 0.05);
 }
 
+TEST(SimTelemetry, SlowRollPitchErrorIsAGaussMarkovProcessOfItsSigmaAndTime) {
+  // GIVEN the white roll/pitch noise off and a slow error of 0.5 deg, 30 s
+  TelemetryNoiseModel white;
+  white.roll_pitch_noise_sigma_rad = 0.0;
+  TelemetryNoiseModel slow = white;
+  slow.roll_pitch_slow_sigma_rad = geo::deg2rad(0.5);
+  slow.roll_pitch_slow_tau_s = 30.0;
+  TelemetrySynth a(white, 11), b(slow, 11);
+  const Eigen::Quaterniond q = geo::quat_from_euler({0.1, -0.05, 0.5});
+  const int n = 30000;  // 10000 s at 3 Hz: 333 correlation times
+  std::vector<double> err(n);
+  for (int i = 0; i < n; ++i) {
+    const AutopilotReport ra = a.report(i / 3.0, 500.0, q), rb = b.report(i / 3.0, 500.0, q);
+    // THEN heading and altitude are drawn as without it (their own stream) ...
+    ASSERT_EQ(ra.yaw_deg, rb.yaw_deg);
+    ASSERT_EQ(ra.alt_m, rb.alt_m);
+    err[i] = rb.roll_deg - geo::rad2deg(0.1);
+  }
+  // ... and the roll error has the process's sigma and correlation: exp(-1/30) after 1 s, exp(-1/3) after 10 s
+  auto corr = [&err, n](int lag) {
+    double s = 0.0, v = 0.0;
+    for (int i = 0; i + lag < n; ++i) s += err[i] * err[i + lag];
+    for (double e : err) v += e * e;
+    return (s / (n - lag)) / (v / n);
+  };
+  double v = 0.0;
+  for (double e : err) v += e * e;
+  EXPECT_NEAR(std::sqrt(v / n), 0.5, 0.06);
+  EXPECT_NEAR(corr(3), std::exp(-1.0 / 30.0), 0.02);
+  EXPECT_NEAR(corr(30), std::exp(-1.0 / 3.0), 0.1);
+}
+
 TEST(SimTrajectory, RejectsBadPlans) {
   EXPECT_THROW(fly({{{0, 0}, 400, 0, 0}}, FlightParams{}, 10.0, 200.0), SimError);
   EXPECT_THROW(fly({{{0, 0}, 400, 0, 0}, {{100, 0}, -5, 0, 0}}, FlightParams{}, 10.0, 200.0), SimError);

@@ -120,6 +120,10 @@ void add_sim_options(CLI::App* cmd, sim::SimConfig& cfg, std::vector<std::string
   cmd->add_flag("--unknown-sensors", cfg.unknown_sensors,
                 "draw sensor errors the estimator is not told (IMU/AHRS/baro noise, focal length, distortion, "
                 "camera time offset, exposure)");
+  cmd->add_option("--attitude-error-deg", cfg.attitude_error_deg,
+                  "slow attitude errors the estimator is not told, sigma in deg: the camera mounted off the IMU's "
+                  "axes (per axis) and a slow autopilot roll/pitch error (30 s correlation)")
+      ->check(CLI::Range(0.0, 5.0));
   cmd->add_option("--estimator-dem", cfg.estimator_dem_path, "the DEM written into flight.yaml for the estimator")
       ->check(CLI::ExistingFile);
 }

@@ -108,9 +108,14 @@ std::vector<dataset::ImuSample> add_imu_errors(const std::vector<dataset::ImuSam
   return out;
 }
 
-TelemetrySynth::TelemetrySynth(const TelemetryNoiseModel& model, uint64_t seed) : model_(model), rng_(seed) {
+TelemetrySynth::TelemetrySynth(const TelemetryNoiseModel& model, uint64_t seed)
+    : model_(model), rng_(seed), slow_rng_(derive_seed(seed, "ahrs-slow-tilt")) {
   yaw_bias_rad_ = rng_.normal(model_.yaw_bias_turn_on_sigma_rad);  // drawn either way: the seed's streams stay
   if (model_.yaw_bias_turn_on_rad) yaw_bias_rad_ = *model_.yaw_bias_turn_on_rad;
+  if (model_.roll_pitch_slow_sigma_rad > 0.0) {  // started in its stationary distribution
+    slow_roll_rad_ = slow_rng_.normal(model_.roll_pitch_slow_sigma_rad);
+    slow_pitch_rad_ = slow_rng_.normal(model_.roll_pitch_slow_sigma_rad);
+  }
 }
 
 AutopilotReport TelemetrySynth::report(double t_s, double truth_alt_m, const Eigen::Quaterniond& q_body_to_ned) {
@@ -118,11 +123,18 @@ AutopilotReport TelemetrySynth::report(double t_s, double truth_alt_m, const Eig
   last_t_s_ = t_s;
   baro_drift_m_ += rng_.normal(model_.baro_drift_random_walk_m_per_rts * std::sqrt(dt));
   yaw_bias_rad_ += rng_.normal(model_.yaw_bias_random_walk_rad_per_rts * std::sqrt(dt));
+  if (model_.roll_pitch_slow_sigma_rad > 0.0) {
+    // Exact discretisation of the Gauss-Markov process: x <- phi x + sigma sqrt(1 - phi^2) n.
+    const double phi = std::exp(-dt / std::max(model_.roll_pitch_slow_tau_s, 1e-3));
+    const double q = model_.roll_pitch_slow_sigma_rad * std::sqrt(1.0 - phi * phi);
+    slow_roll_rad_ = phi * slow_roll_rad_ + slow_rng_.normal(q);
+    slow_pitch_rad_ = phi * slow_pitch_rad_ + slow_rng_.normal(q);
+  }
   const geo::EulerRad e = geo::euler_from_quat(q_body_to_ned);
   AutopilotReport r;
   r.alt_m = truth_alt_m + baro_drift_m_ + rng_.normal(model_.baro_noise_sigma_m);
-  r.roll_deg = geo::rad2deg(geo::wrap_pi(e.roll + rng_.normal(model_.roll_pitch_noise_sigma_rad)));
-  r.pitch_deg = geo::rad2deg(e.pitch + rng_.normal(model_.roll_pitch_noise_sigma_rad));
+  r.roll_deg = geo::rad2deg(geo::wrap_pi(e.roll + slow_roll_rad_ + rng_.normal(model_.roll_pitch_noise_sigma_rad)));
+  r.pitch_deg = geo::rad2deg(e.pitch + slow_pitch_rad_ + rng_.normal(model_.roll_pitch_noise_sigma_rad));
   r.yaw_deg = geo::rad2deg(geo::wrap_pi(e.yaw + yaw_bias_rad_ + rng_.normal(model_.yaw_noise_sigma_rad)));
   return r;
 }

@@ -84,9 +84,14 @@ struct TelemetryNoiseModel {
   double yaw_bias_turn_on_sigma_rad = 2.0 * kDegToRad;             // compass/EKF heading offset
   double yaw_bias_random_walk_rad_per_rts = 0.03 * kDegToRad;      // its slow wander
   std::optional<double> yaw_bias_turn_on_rad;                      // set: this offset instead of a drawn one
+  // A real AHRS's roll/pitch error is mostly slow (acceleration in turns, vibration): a first-order
+  // Gauss-Markov process per axis of this stationary sigma and correlation time, on its own random
+  // stream (0: none, and every other draw is as without it).
+  double roll_pitch_slow_sigma_rad = 0.0;
+  double roll_pitch_slow_tau_s = 30.0;
 
   static TelemetryNoiseModel noiseless() {
-    return {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, std::nullopt};
+    return {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, std::nullopt, 0.0, 30.0};
   }
 };
 
@@ -104,9 +109,11 @@ class TelemetrySynth {
  private:
   TelemetryNoiseModel model_;
   Rng rng_;
+  Rng slow_rng_;
   double last_t_s_ = 0.0;
   double baro_drift_m_ = 0.0;
   double yaw_bias_rad_ = 0.0;
+  double slow_roll_rad_ = 0.0, slow_pitch_rad_ = 0.0;
 };
 
 }  // namespace orthonav::sim

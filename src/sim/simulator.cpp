@@ -54,6 +54,7 @@ void validate(const SimConfig& c) {
     if (!(std::isfinite(a) && std::isfinite(b) && b > a)) bad("each blank span must be start,end seconds with end > start");
   }
   if (!(c.relief_rms_m >= 0.0 && c.relief_rms_m <= 500.0)) bad("--relief-m must be between 0 and 500 m");
+  if (!(c.attitude_error_deg >= 0.0 && c.attitude_error_deg <= 5.0)) bad("--attitude-error-deg must be between 0 and 5 deg");
   if (!(c.relief_wavelength_m >= 20.0 && c.relief_wavelength_m <= 1e5)) bad("--relief-wavelength-m must be 20 m or more");
   if (!(c.misregistration_rms_m >= 0.0 && c.misregistration_rms_m <= 100.0)) bad("--misregistration-m must be between 0 and 100 m");
   if (!(c.misregistration_wavelength_m >= 20.0 && c.misregistration_wavelength_m <= 1e5))
@@ -176,6 +177,10 @@ SimSummary simulate(const SimConfig& c) {
     true_camera.distortion[1] += unknown.k2_delta;
   }
   Rng jitter_rng(derive_seed(c.seed, "exposure-jitter"));
+  const AttitudeErrors attitude_errors = AttitudeErrors::draw(c.attitude_error_deg, derive_seed(c.seed, "camera-mount"));
+  const Eigen::Quaterniond q_mount_error = attitude_errors.q_mount_error();
+  // The attitude the camera is mounted on: the IMU's body turned by the mount error.
+  auto camera_body = [&q_mount_error](const Pose& p) -> Eigen::Quaterniond { return p.q_body_to_ned * q_mount_error; };
 
   // IMU over [0, duration].
   const std::vector<dataset::ImuSample> imu = add_imu_errors(exact_imu(traj), imu_model, derive_seed(c.seed, "imu"));
@@ -225,6 +230,7 @@ SimSummary simulate(const SimConfig& c) {
     telemetry_model.yaw_bias_random_walk_rad_per_rts *= unknown.ahrs_heading_scale;
     telemetry_model.baro_drift_random_walk_m_per_rts *= unknown.baro_drift_scale;
   }
+  telemetry_model.roll_pitch_slow_sigma_rad = attitude_errors.sigma_rad;
   if (c.ahrs_yaw_bias_deg) telemetry_model.yaw_bias_turn_on_rad = geo::deg2rad(*c.ahrs_yaw_bias_deg);
   TelemetrySynth telemetry(telemetry_model, derive_seed(c.seed, "telemetry"));
 
@@ -244,7 +250,7 @@ SimSummary simulate(const SimConfig& c) {
                          c.duration_s - 0.5 * sensor_params.exposure_s);
     }
     const Pose exposed = traj.at(t_exp);
-    const CameraPose cam = camera_pose(true_camera, exposed.p_ned_m, exposed.q_body_to_ned);
+    const CameraPose cam = camera_pose(true_camera, exposed.p_ned_m, camera_body(exposed));
     const bool blank = std::any_of(c.blank_spans_s.begin(), c.blank_spans_s.end(),
                                    [t](const auto& s) { return t >= s.first && t < s.second; });
     cv::Mat radiance;
@@ -268,8 +274,8 @@ SimSummary simulate(const SimConfig& c) {
     if (const auto g = ground_point(true_camera, cam, principal, 0.0)) {
       const double half = 0.5 * sensor_params.exposure_s;
       const Pose a = traj.at(t_exp - half), b = traj.at(t_exp + half);
-      const auto pa = project(true_camera, camera_pose(true_camera, a.p_ned_m, a.q_body_to_ned), *g);
-      const auto pb = project(true_camera, camera_pose(true_camera, b.p_ned_m, b.q_body_to_ned), *g);
+      const auto pa = project(true_camera, camera_pose(true_camera, a.p_ned_m, camera_body(a)), *g);
+      const auto pb = project(true_camera, camera_pose(true_camera, b.p_ned_m, camera_body(b)), *g);
       if (pa && pb) blur = *pb - *pa;
     }
     const cv::Mat image = sensor.expose(radiance, t, blur, i);
@@ -346,6 +352,7 @@ SimSummary simulate(const SimConfig& c) {
   }
   if (!c.estimator_dem_path.empty()) notes << "; the estimator is given the DEM " << c.estimator_dem_path;
   if (c.unknown_sensors) notes << "; unknown sensors: " << unknown.describe();
+  if (c.attitude_error_deg > 0.0) notes << "; attitude errors: " << attitude_errors.describe();
   if (summary.frames_missing_imagery > 0) {
     notes << "; WARNING: " << summary.frames_missing_imagery << " frames show ground without imagery (rendered black)";
   }

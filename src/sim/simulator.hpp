@@ -52,6 +52,9 @@ struct SimConfig {
   // camera's focal length and distortion off its calibration, a camera-IMU time offset, exposure
   // jitter and a longer exposure, drawn from the seed; flight.yaml keeps the nominal camera.
   bool unknown_sensors = false;
+  // The slow attitude errors of a real installation (sim/unknown_sensors.hpp AttitudeErrors), sigma in
+  // degrees: the camera mounted off the IMU's axes and a slow AHRS roll/pitch error; 0 = none.
+  double attitude_error_deg = 0.0;
   // Written into flight.yaml as the DEM the estimator is given (empty: none, the estimator assumes
   // flat ground at ground_elevation_m).
   std::string estimator_dem_path;

@@ -32,4 +32,23 @@ std::string UnknownSensors::describe() const {
   return s.str();
 }
 
+AttitudeErrors AttitudeErrors::draw(double sigma_deg, uint64_t seed) {
+  Rng rng(seed);
+  AttitudeErrors a;
+  a.sigma_rad = geo::deg2rad(sigma_deg);
+  a.mount_error = {a.sigma_rad * rng.normal(), a.sigma_rad * rng.normal(), a.sigma_rad * rng.normal()};
+  return a;
+}
+
+Eigen::Quaterniond AttitudeErrors::q_mount_error() const { return geo::quat_from_euler(mount_error); }
+
+std::string AttitudeErrors::describe() const {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2) << "camera mounted off the IMU by roll " << std::showpos
+    << geo::rad2deg(mount_error.roll) << " pitch " << geo::rad2deg(mount_error.pitch) << " yaw "
+    << geo::rad2deg(mount_error.yaw) << std::noshowpos << " deg, autopilot roll/pitch slow error sigma "
+    << geo::rad2deg(sigma_rad) << " deg";
+  return s.str();
+}
+
 }  // namespace orthonav::sim

@@ -7,6 +7,10 @@
 #include <cstdint>
 #include <string>
 
+#include <Eigen/Geometry>
+
+#include "geo/attitude.hpp"
+
 namespace orthonav::sim {
 
 struct UnknownSensors {
@@ -20,6 +24,20 @@ struct UnknownSensors {
   double exposure_s = 0.003;            // shutter time (motion blur): U[0.002, 0.012] s
 
   static UnknownSensors draw(uint64_t seed);
+  std::string describe() const;
+};
+
+// The slow attitude errors of a real installation, on their own knob (`simulate --attitude-error-deg A`):
+// the camera mounted off the IMU's axes by N(0, A) per axis (a boresight left after a rough calibration),
+// and the autopilot's roll/pitch off by a slow error of sigma A (TelemetryNoiseModel's Gauss-Markov
+// process), which the filter fuses as if it were white. Neither is told to the estimator.
+struct AttitudeErrors {
+  double sigma_rad = 0.0;
+  geo::EulerRad mount_error{0.0, 0.0, 0.0};  // true camera body axes relative to the IMU's
+
+  static AttitudeErrors draw(double sigma_deg, uint64_t seed);
+  // q_body_to_ned * q_mount_error() is the attitude the camera is mounted on (the nominal nadir mount on top).
+  Eigen::Quaterniond q_mount_error() const;
   std::string describe() const;
 };
 
