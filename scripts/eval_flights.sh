@@ -5,7 +5,8 @@
 # over several seeds with the simulated world on — SRTM terrain where it exists (the estimator gets the
 # same DEM; UNKNOWN_RELIEF_M=X adds X m RMS of relief it does not know), the map misregistered (3 m RMS field + 2 m offset), sensors the filter does not know,
 # geometric change in the camera's world (parcels moved, buildings, trees, floods; GEOMETRIC_CHANGE, default 1);
-# ATTITUDE_ERROR_DEG=A adds the camera mounted off the IMU and a slow autopilot roll/pitch error (sigma A; default 0).
+# ATTITUDE_ERROR_DEG=A adds the camera mounted off the IMU and a slow autopilot roll/pitch error (sigma A; default 0;
+# AHRS_SLOW_TILT_DEG=S sets the latter on its own).
 # Prints two tables, per flight the median and the worst over the seeds.
 #
 #   scripts/eval_flights.sh [OUT_DIR] [dev|heldout ...]   (default OUT_DIR: build/eval-flights, both sets)
@@ -69,6 +70,8 @@ else
   # ATTITUDE_ERROR_DEG=A: the camera mounted off the IMU by N(0, A) per axis and a slow autopilot
   # roll/pitch error of sigma A (default 0: the protocol's tables are without them).
   [ -z "${ATTITUDE_ERROR_DEG:-}" ] || WORLD="$WORLD --attitude-error-deg $ATTITUDE_ERROR_DEG"
+  # AHRS_SLOW_TILT_DEG=S: the slow autopilot roll/pitch error on its own (0: the mount error only).
+  [ -z "${AHRS_SLOW_TILT_DEG:-}" ] || WORLD="$WORLD --ahrs-slow-tilt-deg $AHRS_SLOW_TILT_DEG"
   # UNKNOWN_RELIEF_M: a smooth relief (RMS, m) on the world's terrain that the estimator's DEM
   # does not have, as real ground differs from SRTM; default 0 (the estimator's DEM is the world's).
   UNKNOWN_RELIEF="--relief-m ${UNKNOWN_RELIEF_M:-0}"

@@ -194,6 +194,10 @@ struct RunOptions {
   double sat_start_s = 0.0;         // no fixes before this time
   double sat_stop_s = 1e9;          // no fixes after this time
   bool sat_geodetic = false;        // lat/lon path (else local NE)
+  // > 0 (with sat_geodetic): each fix is taken by a camera this high above the ground, tilted off its
+  // mount by camera_tilt_rad (about body x, y), and says so (the filter's camera-tilt lever).
+  double sat_camera_height_m = 0.0;
+  Eigen::Vector2d camera_tilt_rad = Eigen::Vector2d::Zero();
   double init_sigma_h_m = 5.0;      // start-up fix DRMS (position error drawn accordingly)
   double init_sigma_v_mps = 0.5;
   double alt0_m = 500.0;
@@ -288,7 +292,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
     FusionOutcome out;
     if (o.sat_geodetic) {
       const geo::LatLonAlt ll = est_frame.from_ned({s.z.x(), s.z.y(), f.at(s.t_s).p_ned_m.z() + shift.z()});
-      out = filter.fuse_satellite(s.t_s, {ll.lat_deg, ll.lon_deg}, s.r);
+      out = filter.fuse_satellite(s.t_s, {ll.lat_deg, ll.lon_deg}, s.r, o.sat_camera_height_m);
     } else {
       out = filter.fuse_position_ne(s.t_s, s.z, s.r);
     }
@@ -323,6 +327,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       }
       truth.b_ahrs_yaw_rad = b_yaw;
       truth.k_vo = o.vo_scale;
+      truth.b_cam_tilt_rad = o.camera_tilt_rad;
       Epoch e;
       e.t_s = t;
       e.ahrs_yaw_bias_rad = b_yaw;
@@ -383,6 +388,12 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
           s.t_s = tf;
           s.arrive_s = tf + o.sat_delay_s;
           s.z = (tr.p_ned_m + shift).head<2>() + o.sat_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
+          if (o.sat_camera_height_m > 0.0) {
+            // The tilted camera sees the ground (b_y, -b_x) x height off nadir, in body (forward, right).
+            const double yaw = geo::euler_from_quat(tr.q).yaw;
+            const Eigen::Vector2d off_body(o.camera_tilt_rad.y(), -o.camera_tilt_rad.x());
+            s.z += o.sat_camera_height_m * Eigen::Rotation2Dd(yaw).toRotationMatrix() * off_body;
+          }
           s.r = o.sat_sigma_m * o.sat_sigma_m * Eigen::Matrix2d::Identity();
           if (!o.sat_hook || o.sat_hook(tf, s.z, s.r)) {
             if (o.sat_delay_s > 0.0) {

@@ -108,6 +108,8 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
   const int runs = 50;
   const Flight f = generate(mixed(60.0));
   std::vector<std::vector<double>> nees_full, nees_pos;
+  constexpr int kModelled = err::kCt.offset;
+  static_assert(err::kCt.end() == err::kSize, "the camera tilt ends the error state");
   for (int i = 0; i < runs; ++i) {
     FilterRun fr(f, 5000 + i);
     RunOptions o;
@@ -120,7 +122,9 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
     const RunResult r = fr(o);
     if (nees_full.empty()) nees_full.resize(r.epochs.size()), nees_pos.resize(r.epochs.size());
     for (size_t k = 0; k < r.epochs.size(); ++k) {
-      nees_full[k].push_back(nees(r.epochs[k], 0, err::kSize));
+      // Every state but the camera tilt: these fixes carry no camera lever, so it is neither simulated
+      // nor observed (its estimate stays at the truth, 0, and would add nothing to a chi2 of 2 dof).
+      nees_full[k].push_back(nees(r.epochs[k], 0, kModelled));
       nees_pos[k].push_back(nees(r.epochs[k], err::kP.offset, 3));
     }
   }
@@ -128,7 +132,7 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
   auto band = [&](int dim) {
     return std::pair{chi2_quantile(runs * dim, 0.025) / runs, chi2_quantile(runs * dim, 0.975) / runs};
   };
-  const auto [lo_full, hi_full] = band(err::kSize);
+  const auto [lo_full, hi_full] = band(kModelled);
   const auto [lo3, hi3] = band(3);
   int in_full = 0, in3 = 0;
   double mean_full = 0.0, mean3 = 0.0;

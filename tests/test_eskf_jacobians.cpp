@@ -2,6 +2,7 @@
 // covariance propagation against the dense products, and every measurement model's H.
 #include <gtest/gtest.h>
 
+#include <numbers>
 #include <random>
 
 #include "eskf_test_support.hpp"
@@ -81,6 +82,7 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   const ImuNoise n;
   const HeadingBiasNoise hn;
   const VoScaleNoise kn;
+  const CameraTiltNoise tn;
   const NominalState x = sample_state(rng);
   const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
   const double dt = 0.005;
@@ -102,7 +104,9 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   expected.block<3, 3>(12, 12) += std::pow(n.gyro_bias_random_walk_radps_per_rts, 2) * dt * Eigen::Matrix3d::Identity();
   expected(err::kBy.offset, err::kBy.offset) += std::pow(hn.random_walk_rad_per_rts, 2) * dt;
   expected(err::kK.offset, err::kK.offset) += std::pow(kn.random_walk_per_rts, 2) * dt;
-  const ErrCov q = process_noise(n, hn, kn, dt);
+  expected.block<2, 2>(err::kCt.offset, err::kCt.offset) +=
+      std::pow(tn.random_walk_rad_per_rts, 2) * dt * Eigen::Matrix2d::Identity();
+  const ErrCov q = process_noise(n, hn, kn, tn, dt);
   // Relative agreement; the O(|w dt|^2) left-Jacobian term in the gyro block is below 1e-4.
   EXPECT_LT((q - expected).norm(), 1e-4 * q.norm());
   // Positive semi-definite (the p-v block is exactly rank 3: one held sample drives both).
@@ -115,6 +119,7 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
   const ImuNoise n;
   const HeadingBiasNoise hn;
   const VoScaleNoise kn;
+  const CameraTiltNoise tn;
   for (int trial = 0; trial < 10; ++trial) {
     const NominalState x = sample_state(rng);
     const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
@@ -122,9 +127,9 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
     AugCov f = AugCov::Identity();
     f.topLeftCorner<err::kSize, err::kSize>() = error_transition(x, g, a, 0.005);
     AugCov expected = f * p0 * f.transpose();
-    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, kn, 0.005);
+    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, kn, tn, 0.005);
     AugCov p = p0;
-    propagate_covariance(p, x, g, a, 0.005, n, hn, kn);
+    propagate_covariance(p, x, g, a, 0.005, n, hn, kn, tn);
     EXPECT_LT((p - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
   }
 }
@@ -237,6 +242,34 @@ TEST(EskfJacobian, PositionModelWithTimeOffset) {
     expect_jacobian<2>(x, Clones{}, lin.h,
                        [tau](const NominalState& s, const Clones&) { return position_ne_h(s, tau); }, 1e-6, "position");
   }
+}
+
+TEST(EskfJacobian, SatelliteFixModelWithTheCameraTilt) {
+  std::mt19937_64 rng(23);
+  std::normal_distribution<double> tilt(0.0, 0.01);
+  for (double lever : {300.0, 800.0}) {
+    NominalState x = sample_state(rng);
+    x.b_cam_tilt_rad = Eigen::Vector2d(tilt(rng), tilt(rng));
+    const double tau = 0.0031;
+    const Linearized<2> lin = position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, lever);
+    expect_jacobian<2>(
+        x, Clones{}, lin.h,
+        [tau, lever](const NominalState& s, const Clones&) {
+          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever));
+        },
+        1e-6, "satellite fix with camera tilt");
+    EXPECT_NEAR((lin.h.block<2, 2>(0, err::kCt.offset).norm()), lever * std::sqrt(2.0), 1e-9);
+  }
+  // The hand case: flying east (yaw 90 deg), the camera pitched up 1 deg at 500 m sees 8.73 m ahead, east.
+  NominalState east;
+  east.q_body_to_ned = geo::quat_from_euler({0.0, 0.0, std::numbers::pi / 2});
+  east.b_cam_tilt_rad = Eigen::Vector2d(0.0, 1.0 * std::numbers::pi / 180.0);
+  const Eigen::Vector2d s = camera_tilt_shift_ne(east, 500.0);
+  EXPECT_NEAR(s.x(), 0.0, 1e-9);
+  EXPECT_NEAR(s.y(), 8.727, 0.001);
+  // ...and rolled right 1 deg, it looks left: north when flying east.
+  east.b_cam_tilt_rad = Eigen::Vector2d(1.0 * std::numbers::pi / 180.0, 0.0);
+  EXPECT_NEAR(camera_tilt_shift_ne(east, 500.0).x(), 8.727, 0.001);
 }
 
 TEST(EskfJacobian, VoDisplacementModelIncludingTheClone) {

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -64,6 +65,10 @@ void print_report(const replay::ReplayReport& report) {
     std::cout << "visual odometry: " << v.valid << " of " << v.frames << " frames (" << v.reacquired
               << " re-acquired by feature matching), " << v.lost << " lost, " << v.fused << " fused; roll/pitch from the filter on "
               << v.tilt_from_filter << ", from the autopilot on " << v.tilt_from_autopilot << "\n";
+    char tilt[160];
+    std::snprintf(tilt, sizeof tilt, "camera tilt off its mount (filter, at the end): roll %+.2f +- %.2f deg, pitch %+.2f +- %.2f deg\n",
+                  v.camera_tilt_roll_deg, v.camera_tilt_roll_sigma_deg, v.camera_tilt_pitch_deg, v.camera_tilt_pitch_sigma_deg);
+    std::cout << tilt;
   }
   if (report.fixes) {
     const auto& f = *report.fixes;
@@ -123,6 +128,9 @@ void add_sim_options(CLI::App* cmd, sim::SimConfig& cfg, std::vector<std::string
   cmd->add_option("--attitude-error-deg", cfg.attitude_error_deg,
                   "slow attitude errors the estimator is not told, sigma in deg: the camera mounted off the IMU's "
                   "axes (per axis) and a slow autopilot roll/pitch error (30 s correlation)")
+      ->check(CLI::Range(0.0, 5.0));
+  cmd->add_option("--ahrs-slow-tilt-deg", cfg.ahrs_slow_tilt_deg,
+                  "the slow autopilot roll/pitch error's sigma on its own, deg (default: --attitude-error-deg)")
       ->check(CLI::Range(0.0, 5.0));
   cmd->add_option("--estimator-dem", cfg.estimator_dem_path, "the DEM written into flight.yaml for the estimator")
       ->check(CLI::ExistingFile);

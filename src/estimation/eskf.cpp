@@ -112,6 +112,13 @@ void Eskf::initialize(const InitialFix& fix) {
     if (fix.vo_scale_sigma && *fix.vo_scale_sigma > 0.0 && *fix.vo_scale_sigma < k_sigma) k_sigma = *fix.vo_scale_sigma;
   }
   d(err::kK.offset) = k_sigma * k_sigma;
+  double tilt_sigma = config_.camera_tilt.initial_sigma_rad;
+  if (fix.camera_tilt_rad && fix.camera_tilt_rad->allFinite() && fix.camera_tilt_rad->cwiseAbs().maxCoeff() < 0.1) {
+    core_.x.b_cam_tilt_rad = *fix.camera_tilt_rad;
+    if (fix.camera_tilt_sigma_rad && *fix.camera_tilt_sigma_rad > 0.0 && *fix.camera_tilt_sigma_rad < tilt_sigma)
+      tilt_sigma = *fix.camera_tilt_sigma_rad;
+  }
+  d.segment<2>(err::kCt.offset).setConstant(tilt_sigma * tilt_sigma);
   core_.p = d.asDiagonal();
   AidSourceStatus& s = core_.aid[static_cast<int>(AidKind::kStartupFix)];
   aid_on_received(s, fix.t_s);
@@ -137,6 +144,11 @@ double Eskf::ahrs_yaw_bias_sigma_rad() const {
 }
 
 double Eskf::vo_scale_sigma() const { return std::sqrt(std::max(0.0, core_.p(err::kK.offset, err::kK.offset))); }
+
+Eigen::Vector2d Eskf::camera_tilt_sigma_rad() const {
+  const int o = err::kCt.offset;
+  return {std::sqrt(std::max(0.0, core_.p(o, o))), std::sqrt(std::max(0.0, core_.p(o + 1, o + 1)))};
+}
 
 // ---------------------------------------------------------------------------------------------
 // Outputs

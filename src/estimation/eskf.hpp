@@ -90,6 +90,7 @@ struct EskfConfig {
   ImuNoise imu;
   HeadingBiasNoise heading_bias;
   VoScaleNoise vo_scale;
+  CameraTiltNoise camera_tilt;
   GapNoise gap;
   double max_imu_step_s = 0.05;      // longer IMU gaps are bridged at constant velocity (GapNoise)
   double imu_wait_s = 0.5;           // a measurement this far ahead of the IMU drives the clock itself
@@ -178,7 +179,10 @@ class Eskf {
   // Measurements, each time-stamped when it was taken; up to history_s late is fused exactly.
   FusionOutcome fuse_attitude(double t_s, const geo::EulerRad& rpy);
   FusionOutcome fuse_altitude(double t_s, double alt_m);
-  FusionOutcome fuse_satellite(double t_s, const geo::LatLon& position, const Eigen::Matrix2d& cov_ne_m2);
+  // camera_height_m: the camera's height above the ground it matched, the lever of the camera-tilt
+  // state (0: the fix does not observe it, e.g. a position from elsewhere).
+  FusionOutcome fuse_satellite(double t_s, const geo::LatLon& position, const Eigen::Matrix2d& cov_ne_m2,
+                               double camera_height_m = 0.0);
   FusionOutcome fuse_position_ne(double t_s, const Eigen::Vector2d& p_ne_m, const Eigen::Matrix2d& cov_ne_m2);
   // VO: ground-plane displacement p_ne(t1) - p_ne(t0), rotated into NED with the AHRS yaw minus
   // heading_offset_rad (the heading bias the caller corrected; the model is eskf_measurements.hpp's).
@@ -201,6 +205,10 @@ class Eskf {
   // VO's scale (its measured ground displacement over the true one) and its 1-sigma.
   double vo_scale() const { return core_.x.k_vo; }
   double vo_scale_sigma() const;
+  // The camera's tilt beyond the filter's attitude and the nominal mount (about body x, y) and its
+  // 1-sigma per axis, rad.
+  Eigen::Vector2d camera_tilt_rad() const { return core_.x.b_cam_tilt_rad; }
+  Eigen::Vector2d camera_tilt_sigma_rad() const;
   ErrCov covariance() const { return core_.p.topLeftCorner<err::kSize, err::kSize>(); }
   const AugCov& augmented_covariance() const { return core_.p; }
   // Horizontal position covariance (north, east), m^2.

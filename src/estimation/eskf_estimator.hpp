@@ -31,6 +31,8 @@ struct SatFix {
   double t_s = 0.0;
   geo::LatLon position;
   Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity() * 25.0;
+  // The camera's height above the ground it matched (the lever of the camera-tilt state); 0: unknown.
+  double camera_height_m = 0.0;
 };
 
 // The true heading at a keyframe time, from the satellite matcher (eskf::Eskf::fuse_heading).

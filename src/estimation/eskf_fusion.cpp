@@ -77,6 +77,7 @@ void Eskf::repair_covariance(Core& c) const {
                                               config_.imu.gyro_bias_initial_sigma_radps);
     d(err::kBy.offset) = config_.heading_bias.initial_sigma_rad * config_.heading_bias.initial_sigma_rad;
     d(err::kK.offset) = config_.vo_scale.initial_sigma * config_.vo_scale.initial_sigma;
+    d.segment<2>(err::kCt.offset).setConstant(config_.camera_tilt.initial_sigma_rad * config_.camera_tilt.initial_sigma_rad);
     c.p = d.asDiagonal();
     for (CloneSlot& s : c.clones) s.active = false;
     repaired = true;
@@ -258,7 +259,8 @@ FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind 
   const bool geodetic = r.z(2) != 0.0;
   const Eigen::Vector2d z = geodetic ? to_ne(c, r.z(0), r.z(1)) : Eigen::Vector2d(r.z.head<2>());
   const double tau = r.t_s - c.t_s;
-  Linearized<2> lin = position_ne_model(c.x, z, r.r, tau);
+  const double lever_m = kind == AidKind::kSatellite ? r.lever_m : 0.0;
+  Linearized<2> lin = position_ne_model(c.x, z, r.r, tau, lever_m);
   const double floor_m = kind == AidKind::kSatellite ? config_.sat.floor_sigma_m : 0.0;
   if (floor_m > 0.0) {
     for (int i = 0; i < 2; ++i) {
@@ -283,7 +285,8 @@ FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind 
     return o;
   }
   if (o != FusionOutcome::kRejectedGate) return o;
-  return on_position_rejected(c, r, kind, z, lin.y, tau, first);
+  // A re-anchor puts the aircraft where the fix says, less the camera tilt's shift.
+  return on_position_rejected(c, r, kind, z - camera_tilt_shift_ne(c.x, lever_m), lin.y, tau, first);
 }
 
 }  // namespace orthonav::estimation::eskf

@@ -44,10 +44,20 @@ double altitude_h(const NominalState& x, double alt_origin_m);
 Linearized<1> altitude_model(const NominalState& x, double z_alt_m, double alt_origin_m, double sigma_m);
 
 // --- Absolute horizontal position (satellite match, operator hint, start-up fix) ---
-// z = p_ne(t_m) in the local frame; h = p_ne + tau v_ne.
+// z = p_ne(t_m) in the local frame; h = p_ne + tau v_ne (+ the camera tilt's shift for a satellite fix).
 Vector2d position_ne_h(const NominalState& x, double tau_s);
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
-                                double tau_s);
+                                double tau_s, double camera_lever_m = 0.0);
+
+// --- The camera tilt's shift of a satellite fix ---
+// The matcher places the frame with the filter's attitude and the nominal mount. A camera tilted
+// further by b = (about body x, about body y) looks along e_z + b x e_z, i.e. (b_y, -b_x) off nadir
+// in body (forward, right), so the fix lands, at lever L (the camera's height above the ground):
+//   s = L Rz(yaw) (b_y, -b_x)  on (north, east)   (small angles; the aircraft's own roll and pitch
+//                                                  change it at second order only)
+//   H_b = L Rz(yaw) [0 1; -1 0]. Its direction turns with the heading while a map offset does not:
+// fixes at different headings separate the two.
+Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m);
 
 // --- Visual odometry: ground-plane displacement over [t0, t1] ---
 // VO measures the displacement in the camera's heading frame, scaled by k (its focal and height

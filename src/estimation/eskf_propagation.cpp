@@ -52,7 +52,8 @@ ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, 
   return f;
 }
 
-ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const VoScaleNoise& scale, double dt_s) {
+ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const VoScaleNoise& scale,
+                     const CameraTiltNoise& tilt, double dt_s) {
   const double qa = n.accel_noise_density_mps2_per_rthz * n.accel_noise_density_mps2_per_rthz;
   const double qg = n.gyro_noise_density_radps_per_rthz * n.gyro_noise_density_radps_per_rthz;
   const double qba = n.accel_bias_random_walk_mps2_per_rts * n.accel_bias_random_walk_mps2_per_rts;
@@ -69,20 +70,22 @@ ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const V
   q.block<3, 3>(err::kBg.offset, err::kBg.offset) = qbg * dt_s * i3;
   q(err::kBy.offset, err::kBy.offset) = heading.random_walk_rad_per_rts * heading.random_walk_rad_per_rts * dt_s;
   q(err::kK.offset, err::kK.offset) = scale.random_walk_per_rts * scale.random_walk_per_rts * dt_s;
+  q.block<2, 2>(err::kCt.offset, err::kCt.offset) =
+      tilt.random_walk_rad_per_rts * tilt.random_walk_rad_per_rts * dt_s * Eigen::Matrix2d::Identity();
   return q;
 }
 
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
                           const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
-                          const HeadingBiasNoise& heading, const VoScaleNoise& scale) {
+                          const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt) {
   constexpr int n = kAugSize;
   constexpr int P = err::kP.offset, V = err::kV.offset, T = err::kTheta.offset, A = err::kBa.offset,
-                G = err::kBg.offset, Y = err::kBy.offset, K = err::kK.offset;
+                G = err::kBg.offset, Y = err::kBy.offset, K = err::kK.offset, C = err::kCt.offset;
   const TransitionBlocks b = transition_blocks(x, gyro_meas_radps, accel_meas_mps2, dt_s);
   const double h = 0.5 * dt_s * dt_s;
   const Eigen::Matrix3d p_th = h * b.a_theta, p_ba = h * b.a_ba, v_th = dt_s * b.a_theta, v_ba = dt_s * b.a_ba;
 
-  // Rows: M = F * P[0:17, :] (all augmented columns, so the clone cross-covariance follows too).
+  // Rows: M = F * P[0:19, :] (all augmented columns, so the clone cross-covariance follows too).
   Eigen::Matrix<double, err::kSize, n> m;
   m.middleRows<3>(P) = p.middleRows<3>(P) + dt_s * p.middleRows<3>(V) + p_th * p.middleRows<3>(T) +
                        p_ba * p.middleRows<3>(A);
@@ -92,6 +95,7 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   m.middleRows<3>(G) = p.middleRows<3>(G);
   m.middleRows<1>(Y) = p.middleRows<1>(Y);
   m.middleRows<1>(K) = p.middleRows<1>(K);
+  m.middleRows<2>(C) = p.middleRows<2>(C);
 
   // Columns of the filter block: P_xx = M_xx * F^T.
   const auto mx = m.leftCols<err::kSize>();
@@ -105,7 +109,8 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   pxx.middleCols<3>(G) = mx.middleCols<3>(G);
   pxx.middleCols<1>(Y) = mx.middleCols<1>(Y);
   pxx.middleCols<1>(K) = mx.middleCols<1>(K);
-  pxx += process_noise(noise, heading, scale, dt_s);
+  pxx.middleCols<2>(C) = mx.middleCols<2>(C);
+  pxx += process_noise(noise, heading, scale, tilt, dt_s);
 
   p.topLeftCorner<err::kSize, err::kSize>() = 0.5 * (pxx + pxx.transpose());
   constexpr int nc = n - err::kSize;
@@ -120,7 +125,7 @@ NominalState propagate_gap_nominal(const NominalState& x, double dt_s) {
 }
 
 void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading,
-                              const VoScaleNoise& scale) {
+                              const VoScaleNoise& scale, const CameraTiltNoise& tilt) {
   // F: dp' = dp + dt dv (everything else held); Q: unknown acceleration and rotation rate held over dt.
   AugCov f = AugCov::Identity();
   f.block<3, 3>(err::kP.offset, err::kV.offset) = dt_s * Eigen::Matrix3d::Identity();
@@ -136,6 +141,8 @@ void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, con
   }
   p(err::kBy.offset, err::kBy.offset) += heading.random_walk_rad_per_rts * heading.random_walk_rad_per_rts * dt_s;
   p(err::kK.offset, err::kK.offset) += scale.random_walk_per_rts * scale.random_walk_per_rts * dt_s;
+  for (int i = 0; i < err::kCt.size; ++i)
+    p(err::kCt.offset + i, err::kCt.offset + i) += tilt.random_walk_rad_per_rts * tilt.random_walk_rad_per_rts * dt_s;
   symmetrize(p);
 }
 

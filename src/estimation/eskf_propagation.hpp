@@ -40,6 +40,15 @@ struct VoScaleNoise {
   double random_walk_per_rts = 3.0e-4;   // 0.5 % in 5 min
 };
 
+// The camera's tilt that neither the filter's attitude nor the nominal mount has (about body x and
+// y), as a random walk. Its constant part is the mount's misalignment left after the integrator's
+// calibration (camera_to_body_rpy_deg); it wanders as the autopilot attitude's slow error does
+// (vibration, acceleration in turns). At 800 m above ground 0.5 deg moves a satellite fix by 7 m.
+struct CameraTiltNoise {
+  double initial_sigma_rad = 0.0087;     // 0.5 deg per axis
+  double random_walk_rad_per_rts = 3.5e-4;  // 0.02 deg/sqrt(s): 0.15 deg in a minute
+};
+
 // Uncertainty added while bridging an IMU gap at constant velocity (sample missing or late).
 struct GapNoise {
   // A fixed wing manoeuvring unseen: a 35 deg banked turn is 6.9 m/s^2 of lateral acceleration, so a
@@ -52,32 +61,33 @@ struct GapNoise {
 NominalState propagate_nominal(const NominalState& x, const Vector3d& gyro_meas_radps,
                                const Vector3d& accel_meas_mps2, double dt_s);
 
-// Discrete error-state transition F (17x17) of that step, dx_{k+1} = F dx_k + w, evaluated at
+// Discrete error-state transition F (19x19) of that step, dx_{k+1} = F dx_k + w, evaluated at
 // the nominal state x_k (before the step). With f = accel - b_a, w = gyro - b_g, R = R(q_k):
 //   dp' = dp + dv dt - 1/2 dt^2 [R f]x dtheta - 1/2 dt^2 R db_a
 //   dv' = dv        -      dt [R f]x dtheta -      dt R db_a
 //   dtheta' = dtheta - dt R J_l(w dt) db_g          (global error: no rotation of dtheta itself)
-//   db_a' = db_a,  db_g' = db_g,  db_yaw' = db_yaw,  dk' = dk
+//   db_a' = db_a,  db_g' = db_g,  db_yaw' = db_yaw,  dk' = dk,  db_tilt' = db_tilt
 ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, const Vector3d& accel_meas_mps2,
                         double dt_s);
 
 // Discrete process noise Q of one step: the accelerometer's sample noise n_a^2/dt held over dt
 // enters v by dt and p by dt^2/2 (Qvv = n_a^2 dt, Qpv = n_a^2 dt^2/2, Qpp = n_a^2 dt^3/4), the
 // gyro's enters dtheta by dt (Qθθ = n_g^2 dt), bias random walks add n_b^2 dt (Sola §5.4.3), the
-// heading bias's and the VO scale's random walks likewise.
-ErrCov process_noise(const ImuNoise& noise, const HeadingBiasNoise& heading, const VoScaleNoise& scale, double dt_s);
+// heading bias's, the VO scale's and the camera tilt's random walks likewise.
+ErrCov process_noise(const ImuNoise& noise, const HeadingBiasNoise& heading, const VoScaleNoise& scale,
+                     const CameraTiltNoise& tilt, double dt_s);
 
-// P <- F P F^T + Q on the 17x17 filter block and P_xc <- F P_xc on the clone cross-covariance
+// P <- F P F^T + Q on the 19x19 filter block and P_xc <- F P_xc on the clone cross-covariance
 // (clones do not move); block-sparse, no allocation. Equals the dense products exactly
 // (tested), at about a quarter of the cost.
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
                           const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
-                          const HeadingBiasNoise& heading, const VoScaleNoise& scale);
+                          const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt);
 
 // Bridging a gap of dt without IMU: constant velocity, attitude held, GapNoise added.
 NominalState propagate_gap_nominal(const NominalState& x, double dt_s);
 void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading,
-                              const VoScaleNoise& scale);
+                              const VoScaleNoise& scale, const CameraTiltNoise& tilt);
 
 // Keeps P symmetric (mirrors the average of the two triangles).
 void symmetrize(AugCov& p);

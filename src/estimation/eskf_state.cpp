@@ -18,6 +18,7 @@ NominalVector to_vector(const NominalState& x) {
   v.segment<3>(nominal::kBg.offset) = x.b_gyro_radps;
   v(nominal::kBy.offset) = x.b_ahrs_yaw_rad;
   v(nominal::kK.offset) = x.k_vo;
+  v.segment<2>(nominal::kCt.offset) = x.b_cam_tilt_rad;
   return v;
 }
 
@@ -32,6 +33,7 @@ NominalState from_vector(const NominalVector& v) {
   x.b_gyro_radps = v.segment<3>(nominal::kBg.offset);
   x.b_ahrs_yaw_rad = v(nominal::kBy.offset);
   x.k_vo = v(nominal::kK.offset);
+  x.b_cam_tilt_rad = v.segment<2>(nominal::kCt.offset);
   return x;
 }
 
@@ -45,6 +47,7 @@ NominalState inject(const NominalState& x, const ErrVector& dx) {
   y.b_gyro_radps = x.b_gyro_radps + dx.segment<3>(err::kBg.offset);
   y.b_ahrs_yaw_rad = x.b_ahrs_yaw_rad + dx(err::kBy.offset);
   y.k_vo = x.k_vo + dx(err::kK.offset);
+  y.b_cam_tilt_rad = x.b_cam_tilt_rad + dx.segment<2>(err::kCt.offset);
   return y;
 }
 
@@ -57,6 +60,7 @@ ErrVector difference(const NominalState& a, const NominalState& b) {
   d.segment<3>(err::kBg.offset) = a.b_gyro_radps - b.b_gyro_radps;
   d(err::kBy.offset) = a.b_ahrs_yaw_rad - b.b_ahrs_yaw_rad;
   d(err::kK.offset) = a.k_vo - b.k_vo;
+  d.segment<2>(err::kCt.offset) = a.b_cam_tilt_rad - b.b_cam_tilt_rad;
   return d;
 }
 

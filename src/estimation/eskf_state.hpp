@@ -1,4 +1,4 @@
-// The error-state Kalman filter's state layout: the 18-element nominal state, the 17-element error
+// The error-state Kalman filter's state layout: the 20-element nominal state, the 19-element error
 // state and the VO position clones that extend it. The ONE source of truth for every index used by
 // propagation, measurement models, the history buffer and the tests.
 //
@@ -23,7 +23,7 @@ struct Slice {
   constexpr int end() const { return offset + size; }
 };
 
-// ---- Nominal state (18) --------------------------------------------------------------------
+// ---- Nominal state (20) --------------------------------------------------------------------
 // index  element           frame / unit
 //  0..2  p_ned_m           position in the local NED frame anchored at the start-up fix, m
 //  3..5  v_ned_mps         velocity in NED, m/s
@@ -34,6 +34,9 @@ struct Slice {
 //                          (compass/AHRS error without GPS; observed against the matcher's yaw)
 // 17     k_vo              VO's scale: its measured ground displacement over the true one (focal-length
 //                          calibration and height-above-ground errors; observed between satellite fixes)
+// 18..19 b_cam_tilt_rad    the camera's tilt that the filter's attitude and the nominal mount miss: small
+//                          rotations about body x (roll) and y (pitch), rad (mount misalignment, the
+//                          autopilot attitude's slow error); observed by satellite fixes at other headings
 namespace nominal {
 inline constexpr Slice kP{0, 3};
 inline constexpr Slice kV{3, 3};
@@ -42,14 +45,15 @@ inline constexpr Slice kBa{10, 3};
 inline constexpr Slice kBg{13, 3};
 inline constexpr Slice kBy{16, 1};
 inline constexpr Slice kK{17, 1};
-inline constexpr int kSize = 18;
+inline constexpr Slice kCt{18, 2};
+inline constexpr int kSize = 20;
 static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kQ.offset && kQ.end() == kBa.offset &&
                   kBa.end() == kBg.offset && kBg.end() == kBy.offset && kBy.end() == kK.offset &&
-                  kK.end() == kSize,
-              "nominal slices must tile the 18-element state");
+                  kK.end() == kCt.offset && kCt.end() == kSize,
+              "nominal slices must tile the 20-element state");
 }  // namespace nominal
 
-// ---- Error state (17) ----------------------------------------------------------------------
+// ---- Error state (19) ----------------------------------------------------------------------
 // index  element           frame / unit
 //  0..2  dp_ned_m          position error, NED, m
 //  3..5  dv_ned_mps        velocity error, NED, m/s
@@ -58,6 +62,7 @@ static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kQ.offset &
 // 12..14 db_gyro_radps     gyro-bias error, body FRD, rad/s
 // 15     db_ahrs_yaw_rad   AHRS heading-bias error, rad (a random walk)
 // 16     dk_vo             VO scale error, dimensionless (a random walk)
+// 17..18 db_cam_tilt_rad   camera tilt error about body x, y, rad (a random walk)
 namespace err {
 inline constexpr Slice kP{0, 3};
 inline constexpr Slice kV{3, 3};
@@ -66,21 +71,22 @@ inline constexpr Slice kBa{9, 3};
 inline constexpr Slice kBg{12, 3};
 inline constexpr Slice kBy{15, 1};
 inline constexpr Slice kK{16, 1};
-inline constexpr int kSize = 17;
+inline constexpr Slice kCt{17, 2};
+inline constexpr int kSize = 19;
 static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kTheta.offset &&
                   kTheta.end() == kBa.offset && kBa.end() == kBg.offset && kBg.end() == kBy.offset &&
-                  kBy.end() == kK.offset && kK.end() == kSize,
-              "error slices must tile the 17-element error state");
+                  kBy.end() == kK.offset && kK.end() == kCt.offset && kCt.end() == kSize,
+              "error slices must tile the 19-element error state");
 static_assert(kSize == nominal::kSize - 1, "the quaternion's 4 parameters carry 3 degrees of freedom");
 }  // namespace err
 
 // ---- VO clones (stochastic cloning) -----------------------------------------------------------
 // A clone is a copy of the horizontal position p_ne(t0) at a camera-frame time t0, kept in the
 // covariance with its correlations so a VO displacement p_ne(t1) - p_ne(t0) can be fused exactly.
-// Clone k occupies augmented indices 17 + 2k .. 17 + 2k + 1 (north, east; NED metres).
+// Clone k occupies augmented indices 19 + 2k .. 19 + 2k + 1 (north, east; NED metres).
 inline constexpr int kMaxClones = 4;
 inline constexpr int kCloneDim = 2;
-inline constexpr int kAugSize = err::kSize + kMaxClones * kCloneDim;  // 25
+inline constexpr int kAugSize = err::kSize + kMaxClones * kCloneDim;  // 27
 constexpr Slice clone_slice(int k) { return {err::kSize + kCloneDim * k, kCloneDim}; }
 static_assert(clone_slice(kMaxClones - 1).end() == kAugSize, "clone slots must end the augmented state");
 
@@ -100,6 +106,7 @@ struct NominalState {
   Vector3d b_gyro_radps = Vector3d::Zero();
   double b_ahrs_yaw_rad = 0.0;
   double k_vo = 1.0;
+  Eigen::Vector2d b_cam_tilt_rad = Eigen::Vector2d::Zero();  // (about body x, about body y)
 };
 
 struct CloneSlot {
@@ -112,7 +119,7 @@ using Clones = std::array<CloneSlot, kMaxClones>;
 NominalVector to_vector(const NominalState& x);
 NominalState from_vector(const NominalVector& v);  // normalises the quaternion
 
-// x (+) dx: p += dp, v += dv, q = Exp(dtheta) (x) q, biases (and the heading bias, VO scale) += d.
+// x (+) dx: p += dp, v += dv, q = Exp(dtheta) (x) q, biases (and the heading bias, VO scale, camera tilt) += d.
 NominalState inject(const NominalState& x, const ErrVector& dx);
 // a (-) b: the error that takes b to a (inverse of inject, exact for the rotation part).
 ErrVector difference(const NominalState& a, const NominalState& b);

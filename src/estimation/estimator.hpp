@@ -43,6 +43,9 @@ struct InitialFix {
   std::optional<double> ahrs_yaw_bias_rad, ahrs_yaw_bias_sigma_rad;
   // ...and VO's scale (measured displacement over true) with its 1-sigma then.
   std::optional<double> vo_scale, vo_scale_sigma;
+  // ...and the camera's tilt off its mount (about body x, y) with its 1-sigma per axis then, rad.
+  std::optional<Eigen::Vector2d> camera_tilt_rad;
+  std::optional<double> camera_tilt_sigma_rad;
 };
 
 struct NavEstimate {

@@ -1,5 +1,5 @@
 // The sensor datasheet the filter assumes: IMU noise densities and bias behaviour, the autopilot's
-// attitude and heading-bias accuracy, the baro's, and how well the nav camera's scale is known. The filter uses these values only, never what a
+// attitude and heading-bias accuracy, the baro's, and how well the nav camera's scale and mount are known. The filter uses these values only, never what a
 // flight's truth could teach it; another airframe or IMU needs another datasheet, not a rebuild
 // (config/sensor_file.hpp reads one from YAML).
 #pragma once
@@ -14,6 +14,7 @@ struct SensorDatasheet {
   double roll_pitch_sigma_rad = eskf::AttitudeAidConfig{}.sigma_roll_pitch_rad;
   double baro_sigma_m = eskf::AltitudeAidConfig{}.sigma_m;
   eskf::VoScaleNoise vo_scale;
+  eskf::CameraTiltNoise camera_tilt;
 };
 
 // Puts the datasheet into a filter configuration (the rest of it unchanged).
@@ -23,6 +24,7 @@ inline void apply(const SensorDatasheet& s, eskf::EskfConfig& e) {
   e.attitude.sigma_roll_pitch_rad = s.roll_pitch_sigma_rad;
   e.altitude.sigma_m = s.baro_sigma_m;
   e.vo_scale = s.vo_scale;
+  e.camera_tilt = s.camera_tilt;
 }
 
 }  // namespace orthonav::estimation

@@ -237,7 +237,8 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
     req.predicted_cov_ne_m2 = cov_ne;
     req.search_radius_override_m = region.radius_m;
     ++stats_.matches_tried;
-    const RequestMeta meta{frame.t_s, plan.id, region.center, region.offset_m, heading_off, attitude.yaw};
+    const RequestMeta meta{frame.t_s, plan.id, region.center, region.offset_m, heading_off, attitude.yaw,
+                           req.height_agl_m};
     if (worker_) {
       const std::uint64_t id = next_job_id_++;
       in_flight_[id] = meta;
@@ -338,7 +339,7 @@ void NavPipeline::handle_result(const RequestMeta& m, std::size_t attempt, visio
   }
   if (fix.ok) {
     ++stats_.matches_ok;
-    const auto outcome = filter_.on_sat_fix({fix.t_frame_s, fix.position, fix.cov_ne_m2});
+    const auto outcome = filter_.on_sat_fix({fix.t_frame_s, fix.position, fix.cov_ne_m2, m.height_agl_m});
     fused = accepted(outcome);
     fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
     attempts_[attempt].fused = fused;

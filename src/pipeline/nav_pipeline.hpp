@@ -197,6 +197,8 @@ class NavPipeline final : public Navigator {
   double heading_offset_rad() const { return filter_.filter().ahrs_yaw_bias_rad(); }
   double heading_offset_sigma_rad() const { return filter_.filter().ahrs_yaw_bias_sigma_rad(); }
   double vo_scale_sigma() const { return filter_.filter().vo_scale_sigma(); }
+  Eigen::Vector2d camera_tilt_rad() const { return filter_.filter().camera_tilt_rad(); }
+  Eigen::Vector2d camera_tilt_sigma_rad() const { return filter_.filter().camera_tilt_sigma_rad(); }
   const estimation::EskfEstimator& filter() const { return filter_; }
   // Matches submitted or running (async) / waiting for delivery (in line).
   std::size_t matches_in_flight() const;
@@ -216,6 +218,7 @@ class NavPipeline final : public Navigator {
     double region_offset_m = 0.0;
     double heading_offset_rad = 0.0;  // the correction the request's yaw carried
     double yaw_given_rad = 0.0;       // the corrected yaw the request carried
+    double height_agl_m = 0.0;        // the camera's height above the region's ground (camera-tilt lever)
   };
   struct PendingFix {
     double deliver_at_s;

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <numbers>
 
 #include "estimation/dead_reckoning.hpp"
 #include "geo/attitude.hpp"
@@ -313,8 +314,11 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
   report.estimator_name = navigator->name();
   if (nav) {
     const auto& st = nav->stats();
-    report.vo = VoSummary{st.frames, st.vo_valid, st.vo_reacquired, st.vo_lost, st.vo_fused, st.tilt_from_filter,
-                          st.tilt_from_autopilot};
+    const Eigen::Vector2d tilt = nav->camera_tilt_rad() * (180.0 / std::numbers::pi);
+    const Eigen::Vector2d tilt_sigma = nav->camera_tilt_sigma_rad() * (180.0 / std::numbers::pi);
+    report.vo = VoSummary{st.frames,         st.vo_valid,         st.vo_reacquired, st.vo_lost,
+                          st.vo_fused,       st.tilt_from_filter, st.tilt_from_autopilot,
+                          tilt.x(),          tilt.y(),            tilt_sigma.x(),   tilt_sigma.y()};
   }
 
   // Truth is read only now, after the estimator is done with the flight.

@@ -73,6 +73,9 @@ struct FixSummary {
 struct VoSummary {
   long frames = 0, valid = 0, reacquired = 0, lost = 0, fused = 0;
   long tilt_from_filter = 0, tilt_from_autopilot = 0;  // where VO's roll/pitch came from
+  // The filter's camera tilt off the configured mount at the end (about body x, y) and its 1-sigma, deg.
+  double camera_tilt_roll_deg = 0.0, camera_tilt_pitch_deg = 0.0;
+  double camera_tilt_roll_sigma_deg = 0.0, camera_tilt_pitch_sigma_deg = 0.0;
 };
 
 struct ReplayReport {

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <numbers>
 
 #include "api/api.hpp"
 #include "localize/object_localizer.hpp"
@@ -30,6 +31,7 @@ constexpr std::size_t kInboxCapacity = 4096;  // ~20 s of 200 Hz telemetry: only
 constexpr double kWaitingEveryS = 10.0;
 constexpr double kCameraLostAfterS = 2.0;
 constexpr double kEkfStatusFreshS = 3.0;
+constexpr double kDeg = 180.0 / std::numbers::pi;  // rad -> deg for the status JSON
 
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -521,6 +523,10 @@ void Service::initialize(const StartPosition& s) {
     fix.ahrs_yaw_bias_sigma_rad = std::max(restart_->heading_offset_sigma_rad, 0.01);
     fix.vo_scale = restart_->vo_scale;
     fix.vo_scale_sigma = std::max(restart_->vo_scale_sigma, 0.002);
+    if (restart_->camera_tilt_sigma_rad > 0.0) {
+      fix.camera_tilt_rad = restart_->camera_tilt_rad;
+      fix.camera_tilt_sigma_rad = std::max(restart_->camera_tilt_sigma_rad, 0.0009);  // 0.05 deg
+    }
   }
   pipeline_->initialize(fix);
   if (last_att_) pipeline_->on_attitude({last_att_->t_s, last_att_->roll_rad, last_att_->pitch_rad, last_att_->yaw_rad});
@@ -724,6 +730,8 @@ void Service::save_state_if_due(double now, const estimation::eskf::GpsOutputSna
   st.heading_offset_sigma_rad = pipeline_->heading_offset_sigma_rad();
   st.vo_scale = x.k_vo;
   st.vo_scale_sigma = pipeline_->vo_scale_sigma();
+  st.camera_tilt_rad = x.b_cam_tilt_rad;
+  st.camera_tilt_sigma_rad = pipeline_->camera_tilt_sigma_rad().maxCoeff();
   st.source = out.source;
   const auto& attempts = pipeline_->match_attempts();
   for (auto it = attempts.rbegin(); it != attempts.rend(); ++it)
@@ -819,6 +827,9 @@ void Service::after_step(double now) {
                         {"thermal_skipped", st.thermal_skipped},
                         {"tilt_from_filter", st.tilt_from_filter},
                         {"tilt_from_autopilot", st.tilt_from_autopilot},
+                        {"camera_tilt_deg", {pipeline_->camera_tilt_rad().x() * kDeg, pipeline_->camera_tilt_rad().y() * kDeg}},
+                        {"camera_tilt_sigma_deg", {pipeline_->camera_tilt_sigma_rad().x() * kDeg,
+                                                   pipeline_->camera_tilt_sigma_rad().y() * kDeg}},
                         {"fixes_fused", st.fixes_fused},
                         {"fixes_rejected", st.fixes_rejected},
                         {"relocalization_requests", st.relocalization_requests},

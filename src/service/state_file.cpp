@@ -41,6 +41,8 @@ nlohmann::json to_json(const SavedState& s) {
           {"heading_offset_sigma_rad", s.heading_offset_sigma_rad},
           {"vo_scale", s.vo_scale},
           {"vo_scale_sigma", s.vo_scale_sigma},
+          {"camera_tilt_rad", {s.camera_tilt_rad.x(), s.camera_tilt_rad.y()}},
+          {"camera_tilt_sigma_rad", s.camera_tilt_sigma_rad},
           {"since_last_fix_s", s.since_last_fix_s},
           {"source", s.source}};
 }
@@ -102,6 +104,11 @@ std::variant<SavedState, StateRefused> load_state(const std::string& path, doubl
     s.heading_offset_sigma_rad = body.at("heading_offset_sigma_rad").get<double>();
     s.vo_scale = body.value("vo_scale", 1.0);  // written since the scale became a filter state
     s.vo_scale_sigma = body.value("vo_scale_sigma", 0.0);
+    if (body.contains("camera_tilt_rad")) {  // written since the camera tilt became a filter state
+      const auto& ct = body.at("camera_tilt_rad");
+      s.camera_tilt_rad = {ct.at(0).get<double>(), ct.at(1).get<double>()};
+      s.camera_tilt_sigma_rad = body.value("camera_tilt_sigma_rad", 0.0);
+    }
     s.since_last_fix_s = body.at("since_last_fix_s").get<double>();
     s.source = body.at("source").get<std::string>();
   } catch (const nlohmann::json::exception& e) {
@@ -110,7 +117,8 @@ std::variant<SavedState, StateRefused> load_state(const std::string& path, doubl
   const bool finite = geo::is_valid(s.position) && std::isfinite(s.position.alt_m) && s.v_ned_mps.allFinite() &&
                       std::isfinite(s.sigma_h_m) && s.sigma_h_m > 0 && s.accel_bias_mps2.allFinite() &&
                       s.gyro_bias_radps.allFinite() && std::isfinite(s.heading_offset_rad) &&
-                      std::isfinite(s.vo_scale) && std::isfinite(s.vo_scale_sigma);
+                      std::isfinite(s.vo_scale) && std::isfinite(s.vo_scale_sigma) && s.camera_tilt_rad.allFinite() &&
+                      std::isfinite(s.camera_tilt_sigma_rad);
   if (!finite) return StateRefused{"impossible values (non-finite or out of range)"};
   if (s.v_ned_mps.norm() > 150.0 || s.accel_bias_mps2.norm() > 5.0 || s.gyro_bias_radps.norm() > 0.5)
     return StateRefused{"implausible velocity or biases"};

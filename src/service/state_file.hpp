@@ -23,6 +23,9 @@ struct SavedState {
   Eigen::Vector3d gyro_bias_radps = Eigen::Vector3d::Zero();
   double heading_offset_rad = 0.0, heading_offset_sigma_rad = 0.0;
   double vo_scale = 1.0, vo_scale_sigma = 0.0;  // VO's scale state (files without it: 1, the prior)
+  // The camera's tilt off its mount (about body x, y), rad, and its larger 1-sigma (files without it: 0, the prior).
+  Eigen::Vector2d camera_tilt_rad = Eigen::Vector2d::Zero();
+  double camera_tilt_sigma_rad = 0.0;
   double since_last_fix_s = -1.0;  // -1: no satellite fix yet
   std::string source;              // what the estimate rested on ("sat", "vo", ...)
 };

@@ -55,6 +55,7 @@ void validate(const SimConfig& c) {
   }
   if (!(c.relief_rms_m >= 0.0 && c.relief_rms_m <= 500.0)) bad("--relief-m must be between 0 and 500 m");
   if (!(c.attitude_error_deg >= 0.0 && c.attitude_error_deg <= 5.0)) bad("--attitude-error-deg must be between 0 and 5 deg");
+  if (!(c.ahrs_slow_tilt_deg <= 5.0)) bad("--ahrs-slow-tilt-deg must be at most 5 deg");
   if (!(c.relief_wavelength_m >= 20.0 && c.relief_wavelength_m <= 1e5)) bad("--relief-wavelength-m must be 20 m or more");
   if (!(c.misregistration_rms_m >= 0.0 && c.misregistration_rms_m <= 100.0)) bad("--misregistration-m must be between 0 and 100 m");
   if (!(c.misregistration_wavelength_m >= 20.0 && c.misregistration_wavelength_m <= 1e5))
@@ -177,7 +178,8 @@ SimSummary simulate(const SimConfig& c) {
     true_camera.distortion[1] += unknown.k2_delta;
   }
   Rng jitter_rng(derive_seed(c.seed, "exposure-jitter"));
-  const AttitudeErrors attitude_errors = AttitudeErrors::draw(c.attitude_error_deg, derive_seed(c.seed, "camera-mount"));
+  AttitudeErrors attitude_errors = AttitudeErrors::draw(c.attitude_error_deg, derive_seed(c.seed, "camera-mount"));
+  if (c.ahrs_slow_tilt_deg >= 0.0) attitude_errors.sigma_rad = geo::deg2rad(c.ahrs_slow_tilt_deg);
   const Eigen::Quaterniond q_mount_error = attitude_errors.q_mount_error();
   // The attitude the camera is mounted on: the IMU's body turned by the mount error.
   auto camera_body = [&q_mount_error](const Pose& p) -> Eigen::Quaterniond { return p.q_body_to_ned * q_mount_error; };
@@ -352,7 +354,7 @@ SimSummary simulate(const SimConfig& c) {
   }
   if (!c.estimator_dem_path.empty()) notes << "; the estimator is given the DEM " << c.estimator_dem_path;
   if (c.unknown_sensors) notes << "; unknown sensors: " << unknown.describe();
-  if (c.attitude_error_deg > 0.0) notes << "; attitude errors: " << attitude_errors.describe();
+  if (c.attitude_error_deg > 0.0 || c.ahrs_slow_tilt_deg > 0.0) notes << "; attitude errors: " << attitude_errors.describe();
   if (summary.frames_missing_imagery > 0) {
     notes << "; WARNING: " << summary.frames_missing_imagery << " frames show ground without imagery (rendered black)";
   }

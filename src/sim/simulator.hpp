@@ -55,6 +55,9 @@ struct SimConfig {
   // The slow attitude errors of a real installation (sim/unknown_sensors.hpp AttitudeErrors), sigma in
   // degrees: the camera mounted off the IMU's axes and a slow AHRS roll/pitch error; 0 = none.
   double attitude_error_deg = 0.0;
+  // The slow AHRS roll/pitch error's sigma on its own, deg (< 0: attitude_error_deg), to separate it
+  // from the mount error.
+  double ahrs_slow_tilt_deg = -1.0;
   // Written into flight.yaml as the DEM the estimator is given (empty: none, the estimator assumes
   // flat ground at ground_elevation_m).
   std::string estimator_dem_path;

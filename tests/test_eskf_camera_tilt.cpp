@@ -1,0 +1,114 @@
+// The camera's tilt off its mount as an ESKF state: a camera tilted by b sees the ground height x b
+// off nadir, so every satellite fix lands that far off in a direction that turns with the heading.
+// Over seeded runs the filter learns a 1 deg tilt from fixes at different headings, its NEES stays in
+// band, and the position is better than with the tilt pinned at 0 (a mount believed exact).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <random>
+
+#include "eskf_test_support.hpp"
+#include "estimation/chi_square.hpp"
+
+using namespace eskf_test;
+
+namespace {
+
+constexpr double kHeightM = 800.0;  // the NAIP evaluation flights' height above ground
+
+struct TiltRun {
+  RunResult r;
+  Eigen::Vector2d tilt = Eigen::Vector2d::Zero(), tilt_sigma = Eigen::Vector2d::Zero();
+};
+
+// A 120 s flight with a 90 and a 180 deg turn in wind: VO every frame, a satellite fix every 3 s
+// (3 m per axis) from a camera 800 m above the ground tilted by tilt_true.
+TiltRun fly(uint64_t seed, const Eigen::Vector2d& tilt_true, const EskfConfig& config = matched_config()) {
+  static const Flight f = generate(mixed(120.0));
+  FilterRun fr(f, seed, config);
+  RunOptions o;
+  o.vo_sigma_m = 0.5;
+  o.sat_every_s = 3.0;
+  o.sat_sigma_m = 3.0;
+  o.sat_delay_s = 0.5;
+  o.sat_geodetic = true;
+  o.sat_camera_height_m = kHeightM;
+  o.camera_tilt_rad = tilt_true;
+  o.eval_every_s = 2.0;
+  TiltRun out;
+  out.r = fr(o);
+  out.tilt = fr.filter.camera_tilt_rad();
+  out.tilt_sigma = fr.filter.camera_tilt_sigma_rad();
+  return out;
+}
+
+double rms_error_after(const RunResult& r, double t_s) {
+  double s = 0.0;
+  int n = 0;
+  for (size_t k = 0; k < r.epochs.size(); ++k) {
+    if (r.epochs[k].t_s < t_s) continue;
+    s += r.horiz_error_m[k] * r.horiz_error_m[k];
+    ++n;
+  }
+  return n ? std::sqrt(s / n) : 0.0;
+}
+
+}  // namespace
+
+TEST(EskfCameraTilt, AOneDegreeMountErrorIsLearnedFromFixesAtOtherHeadings) {
+  // GIVEN a camera pitched up 1 deg and rolled left 0.6 deg off its mount (2 and 1.2 sigma of the
+  // datasheet's prior): every fix 14 m ahead and 8 m to the left of the aircraft, at 800 m
+  const Eigen::Vector2d truth(-0.6 * kDeg, 1.0 * kDeg);
+  const TiltRun learned = fly(71, truth);
+  EskfConfig pinned = matched_config();
+  pinned.camera_tilt.initial_sigma_rad = 1e-6;  // the mount believed exact
+  pinned.camera_tilt.random_walk_rad_per_rts = 0.0;
+  const TiltRun fixed = fly(71, truth, pinned);
+  std::printf("[camera tilt] true (%.2f, %.2f) deg, estimate (%.2f, %.2f) +- (%.2f, %.2f) deg; position RMS after "
+              "60 s %.1f m (tilt pinned: %.1f m)\n",
+              truth.x() / kDeg, truth.y() / kDeg, learned.tilt.x() / kDeg, learned.tilt.y() / kDeg,
+              learned.tilt_sigma.x() / kDeg, learned.tilt_sigma.y() / kDeg, rms_error_after(learned.r, 60.0),
+              rms_error_after(fixed.r, 60.0));
+  // THEN both axes are learned to within 3 sigma, and sigma is well under the 0.5 deg prior (the turns
+  // separate the tilt from the position)...
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_LT(std::abs(learned.tilt(i) - truth(i)), 3.0 * learned.tilt_sigma(i)) << "axis " << i;
+    EXPECT_LT(learned.tilt_sigma(i), 0.25 * kDeg) << "axis " << i;
+  }
+  // ...and the aircraft's position is better than with a mount believed exact, whose fixes lean 16 m
+  EXPECT_LT(rms_error_after(learned.r, 60.0), 0.6 * rms_error_after(fixed.r, 60.0));
+}
+
+TEST(EskfCameraTilt, NeesOfTheTiltIsInsideItsBand) {
+  // GIVEN 30 runs whose camera tilt is drawn from the filter's own prior and held (the filter told so:
+  // no random walk)
+  constexpr int kRuns = 30;
+  EskfConfig cfg = matched_config();
+  cfg.camera_tilt.random_walk_rad_per_rts = 0.0;
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> nd(0.0, cfg.camera_tilt.initial_sigma_rad);
+  std::vector<std::vector<double>> nees_t;
+  for (int run = 0; run < kRuns; ++run) {
+    const TiltRun s = fly(200 + run, Eigen::Vector2d(nd(rng), nd(rng)), cfg);
+    if (nees_t.empty()) nees_t.resize(s.r.epochs.size());
+    for (size_t k = 0; k < s.r.epochs.size() && k < nees_t.size(); ++k)
+      nees_t[k].push_back(nees(s.r.epochs[k], err::kCt.offset, err::kCt.size));
+  }
+  // THEN the NEES (2 dof) averaged over runs and epochs lies inside the chi-square 95 % band, and so
+  // does the run average at most epochs (neighbouring epochs are correlated)
+  const double lo = chi2_quantile(2 * kRuns, 0.025) / kRuns, hi = chi2_quantile(2 * kRuns, 0.975) / kRuns;
+  int inside = 0;
+  double total = 0.0;
+  for (const auto& v : nees_t) {
+    double m = 0.0;
+    for (double x : v) m += x;
+    m /= double(v.size());
+    total += m;
+    inside += m >= lo && m <= hi;
+  }
+  std::printf("[camera tilt] NEES (%d runs, %zu epochs): mean %.2f (band %.2f-%.2f) inside %d/%zu\n", kRuns,
+              nees_t.size(), total / double(nees_t.size()), lo, hi, inside, nees_t.size());
+  EXPECT_GT(total / double(nees_t.size()), lo);
+  EXPECT_LT(total / double(nees_t.size()), hi);
+  EXPECT_GE(inside, int(0.75 * double(nees_t.size())));
+}
