@@ -185,6 +185,14 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
   std::printf("[closed loop demo] roll/pitch from the filter on %ld frames, from the autopilot's sample on %ld\n",
               tilt_filter, tilt_autopilot);
   EXPECT_GE(tilt_filter, 9 * tilt_autopilot) << "live, the filter's tilt is rarely at the attitude sample's time";
+  // The camera's tilt off its mount, as the filter learned it: SITL's camera is rendered on the nominal mount.
+  ASSERT_TRUE(nav.contains("camera_tilt_deg") && nav["camera_tilt_deg"].size() == 2);
+  const double tilt_roll = nav["camera_tilt_deg"][0].get<double>(), tilt_pitch = nav["camera_tilt_deg"][1].get<double>();
+  const double tilt_sigma = nav["camera_tilt_sigma_deg"][0].get<double>();
+  std::printf("[closed loop demo] camera tilt off its mount: roll %+.2f pitch %+.2f deg (sigma %.2f; true 0)\n",
+              tilt_roll, tilt_pitch, tilt_sigma);
+  EXPECT_LT(std::hypot(tilt_roll, tilt_pitch), 3.0 * std::max(tilt_sigma, 0.05));
+  EXPECT_LT(tilt_sigma, 0.5);  // below its 0.5 deg prior: the turns observed it
   // The lifecycle through the flight, as a table: the 6 s outage is the autopilot lost, then back.
   bool lost = false, back = false;
   std::printf("[closed loop demo] lifecycle:\n| t (s) | from | to | reason |\n|---|---|---|---|\n");

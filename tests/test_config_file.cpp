@@ -207,6 +207,8 @@ TEST(SensorDatasheet, TheBundledFileHoldsTheBuiltInValues) {
   EXPECT_TRUE(near(file.baro_sigma_m, built_in.baro_sigma_m));
   EXPECT_TRUE(near(file.vo_scale.initial_sigma, built_in.vo_scale.initial_sigma));
   EXPECT_TRUE(near(file.vo_scale.random_walk_per_rts, built_in.vo_scale.random_walk_per_rts));
+  EXPECT_TRUE(near(file.camera_tilt.initial_sigma_rad, built_in.camera_tilt.initial_sigma_rad));
+  EXPECT_TRUE(near(file.camera_tilt.random_walk_rad_per_rts, built_in.camera_tilt.random_walk_rad_per_rts));
 }
 
 TEST(SensorDatasheet, GivenKeysLandInTheFilterTheOthersKeepTheirDefault) {

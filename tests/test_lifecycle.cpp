@@ -174,6 +174,7 @@ SavedState sample_state(double wall) {
   s.gyro_bias_radps = {1e-4, -2e-4, 3e-4};
   s.heading_offset_rad = 0.035, s.heading_offset_sigma_rad = 0.004;
   s.vo_scale = 0.987, s.vo_scale_sigma = 0.003;
+  s.camera_tilt_rad = {0.0104, -0.0071}, s.camera_tilt_sigma_rad = 0.0021;
   s.since_last_fix_s = 1.5;
   s.source = "sat";
   return s;
@@ -198,6 +199,8 @@ TEST(StateFile, RoundTripsExactlyAndLeavesNoTemporaryFile) {
   EXPECT_EQ(s.heading_offset_rad, e.heading_offset_rad);
   EXPECT_EQ(s.vo_scale, e.vo_scale);
   EXPECT_EQ(s.vo_scale_sigma, e.vo_scale_sigma);
+  EXPECT_EQ(s.camera_tilt_rad, e.camera_tilt_rad);
+  EXPECT_EQ(s.camera_tilt_sigma_rad, e.camera_tilt_sigma_rad);
   EXPECT_EQ(s.yaw_rad, e.yaw_rad);
   EXPECT_EQ(s.source, "sat");
   // Overwriting replaces it whole.

@@ -19,5 +19,5 @@ baro:
 camera:
   scale_initial_sigma_percent: 2.0             # VO's scale: focal-length calibration and height bias
   scale_random_walk_percent_per_rts: 0.03      # and how fast it wanders (0.5 % in 5 min)
-  tilt_initial_sigma_deg: 0.5                  # the camera's tilt off its configured mount, per axis (after calibration)
-  tilt_random_walk_deg_per_rts: 0.02           # and how fast it (with the autopilot attitude's slow error) wanders
+  tilt_initial_sigma_deg: 0.49847              # the camera's tilt off its configured mount, per axis (after calibration)
+  tilt_random_walk_deg_per_rts: 0.020054       # and how fast it (with the autopilot attitude's slow error) wanders
