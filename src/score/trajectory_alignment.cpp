@@ -26,7 +26,8 @@ Alignment2d align_tracks(const std::vector<Eigen::Vector2d>& est, const std::vec
   // Degenerate when either track has (almost) no extent: rotation and scale are then undefined.
   const auto extent = [](const Eigen::Matrix2Xd& m) { return (m.colwise() - m.rowwise().mean()).norm(); };
   if (extent(src) < 1e-6 || extent(dst) < 1e-6) return out;
-  const Eigen::Matrix3d t = Eigen::umeyama(src, dst, with_scale);
+  // Dynamic-size operands: GCC 12 warns falsely (-Wstringop-overread) inside Eigen's fixed-size 2-row umeyama.
+  const Eigen::Matrix3d t = Eigen::umeyama(Eigen::MatrixXd(src), Eigen::MatrixXd(dst), with_scale);
   if (!t.allFinite()) return out;
   const Eigen::Matrix2d sr = t.topLeftCorner<2, 2>();
   out.scale = std::sqrt(std::abs(sr.determinant()));
