@@ -233,6 +233,18 @@ struct RunResult {
   std::vector<double> horiz_error_m;       // true horizontal error at each evaluation time
 };
 
+// RMS of the true horizontal error over the evaluations at or after t_s.
+inline double rms_error_after(const RunResult& r, double t_s) {
+  double s = 0.0;
+  int n = 0;
+  for (size_t k = 0; k < r.epochs.size(); ++k) {
+    if (r.epochs[k].t_s < t_s) continue;
+    s += r.horiz_error_m[k] * r.horiz_error_m[k];
+    ++n;
+  }
+  return n ? std::sqrt(s / n) : 0.0;
+}
+
 inline double nees(const Epoch& e, int offset, int size) {
   const Eigen::MatrixXd p = e.p.block(offset, offset, size, size);
   const Eigen::VectorXd x = e.error.segment(offset, size);

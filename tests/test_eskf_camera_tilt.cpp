@@ -42,17 +42,6 @@ TiltRun fly(uint64_t seed, const Eigen::Vector2d& tilt_true, const EskfConfig& c
   return out;
 }
 
-double rms_error_after(const RunResult& r, double t_s) {
-  double s = 0.0;
-  int n = 0;
-  for (size_t k = 0; k < r.epochs.size(); ++k) {
-    if (r.epochs[k].t_s < t_s) continue;
-    s += r.horiz_error_m[k] * r.horiz_error_m[k];
-    ++n;
-  }
-  return n ? std::sqrt(s / n) : 0.0;
-}
-
 }  // namespace
 
 TEST(EskfCameraTilt, AOneDegreeMountErrorIsLearnedFromFixesAtOtherHeadings) {

@@ -37,17 +37,6 @@ ScaleRun fly(uint64_t seed, double k_true, const EskfConfig& config = matched_co
   return out;
 }
 
-double rms_error_after(const RunResult& r, double t_s) {
-  double s = 0.0;
-  int n = 0;
-  for (size_t k = 0; k < r.epochs.size(); ++k) {
-    if (r.epochs[k].t_s < t_s) continue;
-    s += r.horiz_error_m[k] * r.horiz_error_m[k];
-    ++n;
-  }
-  return n ? std::sqrt(s / n) : 0.0;
-}
-
 }  // namespace
 
 TEST(EskfVoScale, ATwoPercentScaleErrorIsLearnedBetweenFixes) {

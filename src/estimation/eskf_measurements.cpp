@@ -77,18 +77,15 @@ Eigen::Matrix2d rot_ne(double a) {
 }
 
 // d s / d b (camera_tilt_shift_ne): L Rz(yaw) [0 1; -1 0].
-Eigen::Matrix2d camera_tilt_jacobian(const NominalState& x, double camera_lever_m) {
-  const Eigen::Matrix3d r = x.q_body_to_ned.toRotationMatrix();
-  const double yaw = std::atan2(r(1, 0), r(0, 0));
-  Eigen::Matrix2d m;
-  m << 0.0, 1.0, -1.0, 0.0;
-  return camera_lever_m * rot_ne(yaw) * m;
+Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
+  const Eigen::Matrix2d m{{0.0, 1.0}, {-1.0, 0.0}};
+  return camera_lever_m * rot_ne(yaw_rad) * m;
 }
 
 }  // namespace
 
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m) {
-  return camera_tilt_jacobian(x, camera_lever_m) * x.b_cam_tilt_rad;
+  return camera_tilt_jacobian(heading_h(x), camera_lever_m) * x.b_cam_tilt_rad;
 }
 
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
@@ -98,15 +95,15 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
   out.h.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
   out.h.block<2, 2>(0, err::kV.offset) = tau_s * Eigen::Matrix2d::Identity();
   if (camera_lever_m > 0.0) {
-    const Eigen::Matrix2d hb = camera_tilt_jacobian(x, camera_lever_m);
-    out.y -= hb * x.b_cam_tilt_rad;
+    const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+    const Eigen::Matrix2d hb = camera_tilt_jacobian(e.yaw, camera_lever_m);
+    const Vector2d shift = hb * x.b_cam_tilt_rad;
+    out.y -= shift;
     out.h.block<2, 2>(0, err::kCt.offset) = hb;
     // The shift turns with the yaw: d s / d dtheta = (d Rz / d yaw) M b L  (d yaw / d dtheta), the
     // latter the heading model's row.
     const Eigen::Matrix2d rot90{{0.0, -1.0}, {1.0, 0.0}};  // d Rz / d yaw = Rz rot90
-    const Vector2d ds_dyaw = rot90 * (hb * x.b_cam_tilt_rad);
-    const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
-    out.h.block<2, 3>(0, err::kTheta.offset) = ds_dyaw * euler_to_global_rotation(e).inverse().row(2);
+    out.h.block<2, 3>(0, err::kTheta.offset) = (rot90 * shift) * euler_to_global_rotation(e).inverse().row(2);
   }
   out.r = r_ne_m2;
   out.ok = true;
