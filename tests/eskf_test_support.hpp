@@ -198,6 +198,13 @@ struct RunOptions {
   // mount by camera_tilt_rad (about body x, y), and says so (the filter's camera-tilt lever).
   double sat_camera_height_m = 0.0;
   Eigen::Vector2d camera_tilt_rad = Eigen::Vector2d::Zero();
+  // With sat_camera_height_m: each fix's frame was placed with the filter's roll/pitch (as the
+  // pipeline does), so the filter's tilt error moves it too, and the fix says so.
+  bool sat_tilt_from_filter = false;
+  // > 0: the autopilot's roll and pitch carry a slow error (reported minus true), a Gauss-Markov
+  // process of this sigma and ahrs_tilt_tau_s per axis, started in its stationary distribution.
+  double ahrs_tilt_sigma_rad = 0.0;
+  double ahrs_tilt_tau_s = 30.0;
   double init_sigma_h_m = 5.0;      // start-up fix DRMS (position error drawn accordingly)
   double init_sigma_v_mps = 0.5;
   double alt0_m = 500.0;
@@ -278,12 +285,14 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   filter.initialize(fix);
   const HeadingBiasNoise& hb = filter.config().heading_bias;
   double b_yaw = !o.ahrs_yaw_bias ? 0.0 : o.ahrs_yaw_bias_rad ? *o.ahrs_yaw_bias_rad : hb.initial_sigma_rad * nd(rng);
+  Eigen::Vector2d b_tilt = Eigen::Vector2d::Zero();
+  if (o.ahrs_tilt_sigma_rad > 0.0) b_tilt = o.ahrs_tilt_sigma_rad * Eigen::Vector2d(nd(rng), nd(rng));
   if (o.attitude) {
     // The autopilot's attitude at start-up aligns the filter at once.
     const geo::EulerRad e = geo::euler_from_quat(t0.q);
     const EskfConfig& cfg = filter.config();
-    filter.fuse_attitude(t0.t_s, {e.roll + cfg.attitude.sigma_roll_pitch_rad * nd(rng),
-                                  e.pitch + cfg.attitude.sigma_roll_pitch_rad * nd(rng),
+    filter.fuse_attitude(t0.t_s, {e.roll + b_tilt.x() + cfg.attitude.sigma_roll_pitch_rad * nd(rng),
+                                  e.pitch + b_tilt.y() + cfg.attitude.sigma_roll_pitch_rad * nd(rng),
                                   e.yaw + b_yaw + cfg.attitude.sigma_yaw_rad * nd(rng)});
   }
   const geo::LocalFrame est_frame(fix.position);
@@ -304,7 +313,8 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
     FusionOutcome out;
     if (o.sat_geodetic) {
       const geo::LatLonAlt ll = est_frame.from_ned({s.z.x(), s.z.y(), f.at(s.t_s).p_ned_m.z() + shift.z()});
-      out = filter.fuse_satellite(s.t_s, {ll.lat_deg, ll.lon_deg}, s.r, o.sat_camera_height_m);
+      out = filter.fuse_satellite(s.t_s, {ll.lat_deg, ll.lon_deg}, s.r,
+                                  CameraPointing{o.sat_camera_height_m, o.sat_tilt_from_filter});
     } else {
       out = filter.fuse_position_ne(s.t_s, s.z, s.r);
     }
@@ -340,6 +350,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       truth.b_ahrs_yaw_rad = b_yaw;
       truth.k_vo = o.vo_scale;
       truth.b_cam_tilt_rad = o.camera_tilt_rad;
+      truth.b_ahrs_tilt_rad = b_tilt;
       Epoch e;
       e.t_s = t;
       e.ahrs_yaw_bias_rad = b_yaw;
@@ -356,6 +367,10 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       const double tf = next_frame;
       const Truth tr = f.at(tf);
       if (o.ahrs_yaw_bias) b_yaw += hb.random_walk_rad_per_rts * std::sqrt(frame_dt) * nd(rng);
+      if (o.ahrs_tilt_sigma_rad > 0.0) {
+        const double phi = std::exp(-frame_dt / o.ahrs_tilt_tau_s);
+        b_tilt = phi * b_tilt + o.ahrs_tilt_sigma_rad * std::sqrt(1.0 - phi * phi) * Eigen::Vector2d(nd(rng), nd(rng));
+      }
       const Eigen::Vector3d p_true = tr.p_ned_m + shift;
       const double alt_true = alt0 - p_true.z() + p_true.head<2>().squaredNorm() / (2.0 * kEarthRadiusM);
       if (o.telemetry) {
@@ -367,8 +382,8 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       } else {
         if (o.attitude) {
           const geo::EulerRad e = geo::euler_from_quat(tr.q);
-          filter.fuse_attitude(tf, {e.roll + c.attitude.sigma_roll_pitch_rad * nd(rng),
-                                    e.pitch + c.attitude.sigma_roll_pitch_rad * nd(rng),
+          filter.fuse_attitude(tf, {e.roll + b_tilt.x() + c.attitude.sigma_roll_pitch_rad * nd(rng),
+                                    e.pitch + b_tilt.y() + c.attitude.sigma_roll_pitch_rad * nd(rng),
                                     e.yaw + b_yaw + c.attitude.sigma_yaw_rad * nd(rng)});
         }
         if (o.altitude) filter.fuse_altitude(tf, alt_true + c.altitude.sigma_m * nd(rng));
@@ -405,6 +420,12 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
             const double yaw = geo::euler_from_quat(tr.q).yaw;
             const Eigen::Vector2d off_body(o.camera_tilt_rad.y(), -o.camera_tilt_rad.x());
             s.z += o.sat_camera_height_m * Eigen::Rotation2Dd(yaw).toRotationMatrix() * off_body;
+            if (o.sat_tilt_from_filter) {
+              // Placed with the filter's attitude Exp(-dtheta) R_true: the camera truly looks along
+              // e_z + dtheta x e_z of where the frame was placed (the filter is at the frame's epoch).
+              const Eigen::Vector3d d = geo::quat_log(tr.q * filter.state().q_body_to_ned.conjugate());
+              s.z += o.sat_camera_height_m * Eigen::Vector2d(d.y(), -d.x());
+            }
           }
           s.r = o.sat_sigma_m * o.sat_sigma_m * Eigen::Matrix2d::Identity();
           if (!o.sat_hook || o.sat_hook(tf, s.z, s.r)) {

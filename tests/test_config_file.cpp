@@ -209,6 +209,8 @@ TEST(SensorDatasheet, TheBundledFileHoldsTheBuiltInValues) {
   EXPECT_TRUE(near(file.vo_scale.random_walk_per_rts, built_in.vo_scale.random_walk_per_rts));
   EXPECT_TRUE(near(file.camera_tilt.initial_sigma_rad, built_in.camera_tilt.initial_sigma_rad));
   EXPECT_TRUE(near(file.camera_tilt.random_walk_rad_per_rts, built_in.camera_tilt.random_walk_rad_per_rts));
+  EXPECT_TRUE(near(file.ahrs_tilt.sigma_rad, built_in.ahrs_tilt.sigma_rad));
+  EXPECT_TRUE(near(file.ahrs_tilt.tau_s, built_in.ahrs_tilt.tau_s));
 }
 
 TEST(SensorDatasheet, GivenKeysLandInTheFilterTheOthersKeepTheirDefault) {

@@ -104,15 +104,31 @@ TEST(EskfFlight, SatelliteFixesMakeTheErrorConverge) {
 
 TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
   // GIVEN 50 seeded runs of a 60 s flight with turns, climb and wind: 20 s with delayed satellite
-  // fixes + VO, then 40 s of VO only (so the covariance both shrinks and grows)
+  // fixes + VO, then 40 s of VO only (so the covariance both shrinks and grows); the AHRS's slow
+  // roll/pitch error drawn from the filter's own model
   const int runs = 50;
   const Flight f = generate(mixed(60.0));
   std::vector<std::vector<double>> nees_full, nees_pos;
-  constexpr int kModelled = err::kCt.offset;
-  static_assert(err::kCt.end() == err::kSize, "the camera tilt ends the error state");
+  // Every state but the camera tilt: these fixes carry no camera lever, so it is neither simulated
+  // nor observed (its estimate stays at the truth, 0, and would add nothing to a chi2 of 2 dof).
+  std::vector<int> modelled;
+  for (int i = 0; i < err::kSize; ++i)
+    if (i < err::kCt.offset || i >= err::kCt.end()) modelled.push_back(i);
+  const int kModelled = static_cast<int>(modelled.size());
+  auto nees_modelled = [&](const Epoch& e) {
+    Eigen::MatrixXd p(kModelled, kModelled);
+    Eigen::VectorXd x(kModelled);
+    for (int a = 0; a < kModelled; ++a) {
+      x(a) = e.error(modelled[a]);
+      for (int b = 0; b < kModelled; ++b) p(a, b) = e.p(modelled[a], modelled[b]);
+    }
+    return x.dot(p.ldlt().solve(x));
+  };
   for (int i = 0; i < runs; ++i) {
     FilterRun fr(f, 5000 + i);
     RunOptions o;
+    o.ahrs_tilt_sigma_rad = fr.cfg.ahrs_tilt.sigma_rad;
+    o.ahrs_tilt_tau_s = fr.cfg.ahrs_tilt.tau_s;
     o.init_sigma_h_m = 10.0;
     o.sat_every_s = 1.0;
     o.sat_delay_s = 0.4;
@@ -122,9 +138,7 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
     const RunResult r = fr(o);
     if (nees_full.empty()) nees_full.resize(r.epochs.size()), nees_pos.resize(r.epochs.size());
     for (size_t k = 0; k < r.epochs.size(); ++k) {
-      // Every state but the camera tilt: these fixes carry no camera lever, so it is neither simulated
-      // nor observed (its estimate stays at the truth, 0, and would add nothing to a chi2 of 2 dof).
-      nees_full[k].push_back(nees(r.epochs[k], 0, kModelled));
+      nees_full[k].push_back(nees_modelled(r.epochs[k]));
       nees_pos[k].push_back(nees(r.epochs[k], err::kP.offset, 3));
     }
   }

@@ -25,6 +25,7 @@ NominalState sample_state(std::mt19937_64& rng) {
   x.b_gyro_radps = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.002;
   x.b_ahrs_yaw_rad = 0.05 * u(rng);
   x.k_vo = 1.0 + 0.03 * u(rng);
+  x.b_ahrs_tilt_rad = Eigen::Vector2d(u(rng), u(rng)) * 0.008;
   return x;
 }
 
@@ -106,7 +107,12 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   expected(err::kK.offset, err::kK.offset) += std::pow(kn.random_walk_per_rts, 2) * dt;
   expected.block<2, 2>(err::kCt.offset, err::kCt.offset) +=
       std::pow(tn.random_walk_rad_per_rts, 2) * dt * Eigen::Matrix2d::Identity();
-  const ErrCov q = process_noise(n, hn, kn, tn, dt);
+  // Gauss-Markov: b' = exp(-dt/tau) b + w keeps the stationary variance, sigma^2 = phi^2 sigma^2 + q.
+  const AhrsTiltNoise an{0.006, 45.0};
+  const double phi = std::exp(-dt / an.tau_s);
+  expected.block<2, 2>(err::kAt.offset, err::kAt.offset) +=
+      an.sigma_rad * an.sigma_rad * (1.0 - phi * phi) * Eigen::Matrix2d::Identity();
+  const ErrCov q = process_noise(n, hn, kn, tn, an, dt);
   // Relative agreement; the O(|w dt|^2) left-Jacobian term in the gyro block is below 1e-4.
   EXPECT_LT((q - expected).norm(), 1e-4 * q.norm());
   // Positive semi-definite (the p-v block is exactly rank 3: one held sample drives both).
@@ -120,16 +126,18 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
   const HeadingBiasNoise hn;
   const VoScaleNoise kn;
   const CameraTiltNoise tn;
+  const AhrsTiltNoise an{0.006, 2.0};  // a short tau, so the decay is well above rounding
   for (int trial = 0; trial < 10; ++trial) {
     const NominalState x = sample_state(rng);
     const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
     const AugCov p0 = random_spd(rng);
     AugCov f = AugCov::Identity();
     f.topLeftCorner<err::kSize, err::kSize>() = error_transition(x, g, a, 0.005);
+    f.block<2, 2>(err::kAt.offset, err::kAt.offset) *= an.phi(0.005);
     AugCov expected = f * p0 * f.transpose();
-    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, kn, tn, 0.005);
+    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, kn, tn, an, 0.005);
     AugCov p = p0;
-    propagate_covariance(p, x, g, a, 0.005, n, hn, kn, tn);
+    propagate_covariance(p, x, g, a, 0.005, n, hn, kn, tn, an);
     EXPECT_LT((p - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
   }
 }
@@ -186,6 +194,22 @@ TEST(EskfJacobian, AttitudeModelSeesTheHeadingBiasInYawOnly) {
   NominalState biased = x;
   biased.b_ahrs_yaw_rad += 0.03;
   EXPECT_NEAR(geo::wrap_pi(attitude_h(biased)(2) - attitude_h(x)(2)), 0.03, 1e-12);
+}
+
+TEST(EskfJacobian, AttitudeModelSeesTheSlowTiltErrorInRollAndPitchOnly) {
+  // The AHRS reports true roll + b_roll, true pitch + b_pitch; its yaw does not depend on them.
+  std::mt19937_64 rng(37);
+  const NominalState x = sample_state(rng);
+  const Linearized<3> lin = attitude_model(x, {0.0, 0.0, 0.0}, Eigen::Vector3d::Ones());
+  ASSERT_TRUE(lin.ok);
+  const Eigen::Matrix<double, 3, 2> h_at = lin.h.block<3, 2>(0, err::kAt.offset);
+  EXPECT_EQ(h_at, (Eigen::Matrix<double, 3, 2>() << 1.0, 0.0, 0.0, 1.0, 0.0, 0.0).finished());
+  NominalState biased = x;
+  biased.b_ahrs_tilt_rad += Eigen::Vector2d(0.004, -0.002);
+  const Eigen::Vector3d d = attitude_h(biased) - attitude_h(x);
+  EXPECT_NEAR(d(0), 0.004, 1e-12);
+  EXPECT_NEAR(d(1), -0.002, 1e-12);
+  EXPECT_NEAR(d(2), 0.0, 1e-12);
 }
 
 TEST(EskfJacobian, HeadingModelIsTheTrueYaw) {
@@ -251,7 +275,8 @@ TEST(EskfJacobian, SatelliteFixModelWithTheCameraTilt) {
     NominalState x = sample_state(rng);
     x.b_cam_tilt_rad = Eigen::Vector2d(tilt(rng), tilt(rng));
     const double tau = 0.0031;
-    const Linearized<2> lin = position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, lever);
+    const Linearized<2> lin =
+        position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever});
     expect_jacobian<2>(
         x, Clones{}, lin.h,
         [tau, lever](const NominalState& s, const Clones&) {
@@ -270,6 +295,44 @@ TEST(EskfJacobian, SatelliteFixModelWithTheCameraTilt) {
   // ...and rolled right 1 deg, it looks left: north when flying east.
   east.b_cam_tilt_rad = Eigen::Vector2d(1.0 * std::numbers::pi / 180.0, 0.0);
   EXPECT_NEAR(camera_tilt_shift_ne(east, 500.0).x(), 8.727, 0.001);
+}
+
+TEST(EskfJacobian, SatelliteFixPlacedWithTheFiltersTilt) {
+  // A frame placed with the filter's roll/pitch moves with the filter's tilt error: the measurement
+  // of a true state s taken with the nominal x is p(s) + camera shift(s) + L (dtheta_e, -dtheta_n),
+  // dtheta = s (-) x (global error).
+  std::mt19937_64 rng(31);
+  std::normal_distribution<double> tilt(0.0, 0.01);
+  for (double lever : {300.0, 800.0}) {
+    NominalState x = sample_state(rng);
+    x.b_cam_tilt_rad = Eigen::Vector2d(tilt(rng), tilt(rng));
+    const double tau = 0.0031;
+    const Linearized<2> lin =
+        position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever, true});
+    expect_jacobian<2>(
+        x, Clones{}, lin.h,
+        [tau, lever, x](const NominalState& s, const Clones&) {
+          const Eigen::Vector3d d = difference(s, x).segment<3>(err::kTheta.offset);
+          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever) +
+                                 lever * Eigen::Vector2d(d.y(), -d.x()));
+        },
+        1e-6, "satellite fix with the filter's tilt");
+    // Without the filter's tilt the fix does not see dtheta's north and east components.
+    const Linearized<2> own =
+        position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever, false});
+    EXPECT_NEAR((lin.h.block<2, 2>(0, err::kTheta.offset) - own.h.block<2, 2>(0, err::kTheta.offset)).norm(),
+                lever * std::sqrt(2.0), 1e-9);
+  }
+  // The hand case: flying north level, the aircraft truly rolled 1 deg further right than the filter
+  // believes; its camera looks 1 deg left, so at 500 m the fix lands 8.73 m west.
+  NominalState north;
+  const Linearized<2> lin = position_ne_model(north, Eigen::Vector2d::Zero(), Eigen::Matrix2d::Identity(), 0.0,
+                                              CameraPointing{500.0, true});
+  ErrVector dx = ErrVector::Zero();
+  dx(err::kTheta.offset) = 1.0 * std::numbers::pi / 180.0;  // about north: right wing down
+  const Eigen::Vector2d moved = lin.h.leftCols<err::kSize>() * dx;
+  EXPECT_NEAR(moved.x(), 0.0, 1e-9);
+  EXPECT_NEAR(moved.y(), -8.727, 0.001);
 }
 
 TEST(EskfJacobian, VoDisplacementModelIncludingTheClone) {

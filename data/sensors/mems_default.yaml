@@ -14,6 +14,8 @@ ahrs:
   roll_pitch_sigma_deg: 0.5                    # the autopilot's reported roll and pitch
   heading_bias_initial_sigma_deg: 2.0054       # its heading error at start (0.035 rad)
   heading_bias_random_walk_deg_per_rts: 0.0974 # and how fast it wanders (0.0017 rad/sqrt(s))
+  slow_tilt_sigma_deg: 0.3                     # its slow roll/pitch error (e.g. after turns without GPS; 0: none)
+  slow_tilt_tau_s: 60                          # and how long that error lasts
 baro:
   sigma_m: 1.0                                 # per sample (its slow drift is floored separately)
 camera:

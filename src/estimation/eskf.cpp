@@ -119,6 +119,9 @@ void Eskf::initialize(const InitialFix& fix) {
       tilt_sigma = *fix.camera_tilt_sigma_rad;
   }
   d.segment<2>(err::kCt.offset).setConstant(tilt_sigma * tilt_sigma);
+  // The AHRS tilt error starts in its stationary distribution (also after a restart: it forgets in
+  // tau, shorter than a reboot plus re-alignment is worth keeping it for).
+  d.segment<2>(err::kAt.offset).setConstant(config_.ahrs_tilt.sigma_rad * config_.ahrs_tilt.sigma_rad);
   core_.p = d.asDiagonal();
   AidSourceStatus& s = core_.aid[static_cast<int>(AidKind::kStartupFix)];
   aid_on_received(s, fix.t_s);
@@ -148,6 +151,23 @@ double Eskf::vo_scale_sigma() const { return std::sqrt(std::max(0.0, core_.p(err
 Eigen::Vector2d Eskf::camera_tilt_sigma_rad() const {
   const int o = err::kCt.offset;
   return {std::sqrt(std::max(0.0, core_.p(o, o))), std::sqrt(std::max(0.0, core_.p(o + 1, o + 1)))};
+}
+
+Eigen::Vector2d Eskf::ahrs_tilt_sigma_rad() const {
+  const int o = err::kAt.offset;
+  return {std::sqrt(std::max(0.0, core_.p(o, o))), std::sqrt(std::max(0.0, core_.p(o + 1, o + 1)))};
+}
+
+double Eskf::tilt_sigma_given_ahrs_rad() const {
+  constexpr int T = err::kTheta.offset, A = err::kAt.offset;
+  Eigen::Matrix2d p_tt = core_.p.block<2, 2>(T, T);
+  const Eigen::Matrix2d p_aa = core_.p.block<2, 2>(A, A);
+  // Schur complement P_tt - P_ta P_aa^-1 P_at; skipped while the AHRS tilt is no state (P_aa ~ 0).
+  if (p_aa.trace() > 1e-14) {
+    const Eigen::Matrix2d p_ta = core_.p.block<2, 2>(T, A);
+    p_tt -= p_ta * p_aa.ldlt().solve(p_ta.transpose());
+  }
+  return std::sqrt(std::max({p_tt(0, 0), p_tt(1, 1), 0.0}));
 }
 
 // ---------------------------------------------------------------------------------------------

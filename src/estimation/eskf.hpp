@@ -11,6 +11,7 @@
 
 #include "estimation/aid_source.hpp"
 #include "estimation/eskf_history.hpp"
+#include "estimation/eskf_measurements.hpp"
 #include "estimation/eskf_output.hpp"
 #include "estimation/eskf_propagation.hpp"
 #include "estimation/eskf_state.hpp"
@@ -91,6 +92,7 @@ struct EskfConfig {
   HeadingBiasNoise heading_bias;
   VoScaleNoise vo_scale;
   CameraTiltNoise camera_tilt;
+  AhrsTiltNoise ahrs_tilt;
   GapNoise gap;
   double max_imu_step_s = 0.05;      // longer IMU gaps are bridged at constant velocity (GapNoise)
   double imu_wait_s = 0.5;           // a measurement this far ahead of the IMU drives the clock itself
@@ -179,10 +181,11 @@ class Eskf {
   // Measurements, each time-stamped when it was taken; up to history_s late is fused exactly.
   FusionOutcome fuse_attitude(double t_s, const geo::EulerRad& rpy);
   FusionOutcome fuse_altitude(double t_s, double alt_m);
-  // camera_height_m: the camera's height above the ground it matched, the lever of the camera-tilt
-  // state (0: the fix does not observe it, e.g. a position from elsewhere).
+  // pointing: the camera's height above the ground it matched, the lever of the camera-tilt state
+  // (0: the fix does not observe it, e.g. a position from elsewhere), and whether the frame was placed
+  // with the filter's roll/pitch (eskf_measurements.hpp, position_ne_model).
   FusionOutcome fuse_satellite(double t_s, const geo::LatLon& position, const Eigen::Matrix2d& cov_ne_m2,
-                               double camera_height_m = 0.0);
+                               const CameraPointing& pointing = {});
   FusionOutcome fuse_position_ne(double t_s, const Eigen::Vector2d& p_ne_m, const Eigen::Matrix2d& cov_ne_m2);
   // VO: ground-plane displacement p_ne(t1) - p_ne(t0), rotated into NED with the AHRS yaw minus
   // heading_offset_rad (the heading bias the caller corrected; the model is eskf_measurements.hpp's).
@@ -209,6 +212,13 @@ class Eskf {
   // 1-sigma per axis, rad.
   Eigen::Vector2d camera_tilt_rad() const { return core_.x.b_cam_tilt_rad; }
   Eigen::Vector2d camera_tilt_sigma_rad() const;
+  // The autopilot's slow roll/pitch error (reported minus true) and its 1-sigma per axis, rad.
+  Eigen::Vector2d ahrs_tilt_rad() const { return core_.x.b_ahrs_tilt_rad; }
+  Eigen::Vector2d ahrs_tilt_sigma_rad() const;
+  // The 1-sigma of the filter's roll/pitch error that the AHRS tilt error does not explain (the
+  // larger axis), rad: the part that differs from frame to frame, where the common part cancels
+  // in a VO displacement (the conditional covariance of dtheta_{n,e} given db_ahrs_tilt).
+  double tilt_sigma_given_ahrs_rad() const;
   ErrCov covariance() const { return core_.p.topLeftCorner<err::kSize, err::kSize>(); }
   const AugCov& augmented_covariance() const { return core_.p; }
   // Horizontal position covariance (north, east), m^2.

@@ -33,7 +33,7 @@ eskf::FusionOutcome EskfEstimator::on_vo(const VoDisplacement& vo) {
 }
 
 eskf::FusionOutcome EskfEstimator::on_sat_fix(const SatFix& fix) {
-  return filter_.fuse_satellite(fix.t_s, fix.position, fix.cov_ne_m2, fix.camera_height_m);
+  return filter_.fuse_satellite(fix.t_s, fix.position, fix.cov_ne_m2, {fix.camera_height_m, fix.tilt_from_filter});
 }
 
 eskf::FusionOutcome EskfEstimator::on_hint(const OperatorHint& hint) {

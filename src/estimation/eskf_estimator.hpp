@@ -33,6 +33,8 @@ struct SatFix {
   Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity() * 25.0;
   // The camera's height above the ground it matched (the lever of the camera-tilt state); 0: unknown.
   double camera_height_m = 0.0;
+  // The frame was placed with the filter's own roll/pitch (then its tilt error moves the fix too).
+  bool tilt_from_filter = false;
 };
 
 // The true heading at a keyframe time, from the satellite matcher (eskf::Eskf::fuse_heading).

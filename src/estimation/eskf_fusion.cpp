@@ -2,6 +2,7 @@
 // eskf_measurements, its deweighting, the gated Joseph-form update and the aid bookkeeping; the
 // attitude's (re-)alignment; VO clones; covariance repair.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -78,6 +79,7 @@ void Eskf::repair_covariance(Core& c) const {
     d(err::kBy.offset) = config_.heading_bias.initial_sigma_rad * config_.heading_bias.initial_sigma_rad;
     d(err::kK.offset) = config_.vo_scale.initial_sigma * config_.vo_scale.initial_sigma;
     d.segment<2>(err::kCt.offset).setConstant(config_.camera_tilt.initial_sigma_rad * config_.camera_tilt.initial_sigma_rad);
+    d.segment<2>(err::kAt.offset).setConstant(config_.ahrs_tilt.sigma_rad * config_.ahrs_tilt.sigma_rad);
     c.p = d.asDiagonal();
     for (CloneSlot& s : c.clones) s.active = false;
     repaired = true;
@@ -115,21 +117,27 @@ FusionOutcome Eskf::apply_attitude(Core& c, const MeasurementRecord& r, bool fir
   const AttitudeAidConfig& a = config_.attitude;
   const Vector3d sigma(a.sigma_roll_pitch_rad, a.sigma_roll_pitch_rad, a.sigma_yaw_rad);
   AidSourceStatus& s = c.aid[static_cast<int>(AidKind::kAttitude)];
-  // (Re-)alignment: the AHRS attitude less the heading bias becomes the nominal attitude, and the
-  // attitude error is the AHRS noise plus, in yaw, the bias's error: dtheta = E (n_rpy - e_z db_yaw),
-  // so its covariance is E diag(sigma^2) E^T + e_z P_bb e_z^T and its correlations those of -db_yaw.
+  // (Re-)alignment: the AHRS attitude less its biases b = (b_roll, b_pitch, b_yaw) becomes the
+  // nominal attitude, and the attitude error is the AHRS noise less the biases' errors:
+  // dtheta = E (n_rpy - db), so its covariance is E (diag(sigma^2) + P_bb) E^T and its
+  // correlations with the rest -E P_b,: .
   auto align = [&] {
     geo::EulerRad zt = z;
+    zt.roll = z.roll - c.x.b_ahrs_tilt_rad.x();
+    zt.pitch = z.pitch - c.x.b_ahrs_tilt_rad.y();
     zt.yaw = geo::wrap_pi(z.yaw - c.x.b_ahrs_yaw_rad);
     c.x.q_body_to_ned = geo::quat_from_euler(zt);
     const Eigen::Matrix3d e = euler_to_global_rotation(zt);
-    constexpr int T = err::kTheta.offset, B = err::kBy.offset;
+    constexpr int T = err::kTheta.offset;
+    constexpr std::array<int, 3> kB{err::kAt.offset, err::kAt.offset + 1, err::kBy.offset};
     zero_rows_cols(c.p, T, 3);
-    const Eigen::Vector3d e_yaw = e.col(2);
-    const AugVector p_b = c.p.col(B);
-    c.p.middleRows<3>(T) = -e_yaw * p_b.transpose();
+    Eigen::Matrix<double, 3, kAugSize> p_b;  // rows of P for (b_roll, b_pitch, b_yaw)
+    for (int i = 0; i < 3; ++i) p_b.row(i) = c.p.row(kB[i]);
+    Eigen::Matrix3d p_bb;
+    for (int i = 0; i < 3; ++i) p_bb.col(i) = p_b.col(kB[i]);
+    c.p.middleRows<3>(T) = -e * p_b;
     c.p.middleCols<3>(T) = c.p.middleRows<3>(T).transpose();
-    c.p.block<3, 3>(T, T) = e * sigma.cwiseAbs2().asDiagonal() * e.transpose() + p_b(B) * e_yaw * e_yaw.transpose();
+    c.p.block<3, 3>(T, T) = e * (Eigen::Matrix3d(sigma.cwiseAbs2().asDiagonal()) + p_bb) * e.transpose();
     aid_on_received(s, r.t_s);
     aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kFused);
   };
@@ -260,7 +268,7 @@ FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind 
   const Eigen::Vector2d z = geodetic ? to_ne(c, r.z(0), r.z(1)) : Eigen::Vector2d(r.z.head<2>());
   const double tau = r.t_s - c.t_s;
   const double lever_m = kind == AidKind::kSatellite ? r.lever_m : 0.0;
-  Linearized<2> lin = position_ne_model(c.x, z, r.r, tau, lever_m);
+  Linearized<2> lin = position_ne_model(c.x, z, r.r, tau, {lever_m, r.tilt_from_filter});
   const double floor_m = kind == AidKind::kSatellite ? config_.sat.floor_sigma_m : 0.0;
   if (floor_m > 0.0) {
     for (int i = 0; i < 2; ++i) {

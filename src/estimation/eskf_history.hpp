@@ -109,6 +109,7 @@ struct MeasurementRecord {
   Eigen::Matrix2d r = Eigen::Matrix2d::Zero();      // 2x2 covariance (NE models), m^2 | (0,0): yaw variance, rad^2
   double t0_s = 0.0;                                // VO interval start
   double lever_m = 0.0;                             // satellite fix: the camera's height above the ground
+  bool tilt_from_filter = false;                    // satellite fix: placed with the filter's roll/pitch
 };
 
 inline bool record_before(const MeasurementRecord& a, const MeasurementRecord& b) {

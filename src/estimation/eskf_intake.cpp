@@ -40,12 +40,14 @@ void Eskf::step(Core& c, const ImuRecord& next) const {
     if (c.aligned && c.imu.has_sample && dt <= config_.max_imu_step_s) {
       // Covariance first: F is evaluated at the state before the step.
       propagate_covariance(c.p, c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt, config_.imu, config_.heading_bias,
-                           config_.vo_scale, config_.camera_tilt);
+                           config_.vo_scale, config_.camera_tilt, config_.ahrs_tilt);
       c.x = propagate_nominal(c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt);
     } else {
       c.x = propagate_gap_nominal(c.x, dt);
-      propagate_gap_covariance(c.p, dt, config_.gap, config_.heading_bias, config_.vo_scale, config_.camera_tilt);
+      propagate_gap_covariance(c.p, dt, config_.gap, config_.heading_bias, config_.vo_scale, config_.camera_tilt,
+                               config_.ahrs_tilt);
     }
+    decay_ahrs_tilt(c.x, config_.ahrs_tilt, dt);
   }
   c.t_s = next.t_s;
   c.imu = next;
@@ -199,10 +201,10 @@ FusionOutcome Eskf::fuse_altitude(double t_s, double alt_m) {
 }
 
 FusionOutcome Eskf::fuse_satellite(double t_s, const geo::LatLon& position, const Eigen::Matrix2d& cov_ne_m2,
-                                   double camera_height_m) {
+                                   const CameraPointing& pointing) {
   Eigen::Matrix2d r_ne = cov_ne_m2;
   if (!std::isfinite(t_s) || !geo::is_valid(position) || !sanitize_cov2(r_ne, config_.sat.min_sigma_m) ||
-      !(camera_height_m >= 0.0 && camera_height_m < 1e5)) {
+      !(pointing.lever_m >= 0.0 && pointing.lever_m < 1e5)) {
     ++counters_.inputs_dropped;
     return FusionOutcome::kRejectedInvalid;
   }
@@ -211,7 +213,8 @@ FusionOutcome Eskf::fuse_satellite(double t_s, const geo::LatLon& position, cons
   r.t_s = t_s;
   r.z << position.lat_deg, position.lon_deg, 1.0;  // z(2) = 1: geodetic, converted at fusion
   r.r = r_ne;
-  r.lever_m = camera_height_m;
+  r.lever_m = pointing.lever_m;
+  r.tilt_from_filter = pointing.tilt_from_filter;
   return submit(r);
 }
 

@@ -17,7 +17,7 @@ Eigen::Matrix3d euler_to_global_rotation(const geo::EulerRad& e) {
 
 Vector3d attitude_h(const NominalState& x) {
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
-  return {e.roll, e.pitch, geo::wrap_pi(e.yaw + x.b_ahrs_yaw_rad)};
+  return {e.roll + x.b_ahrs_tilt_rad.x(), e.pitch + x.b_ahrs_tilt_rad.y(), geo::wrap_pi(e.yaw + x.b_ahrs_yaw_rad)};
 }
 
 Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, const Vector3d& sigma_rpy_rad,
@@ -25,10 +25,12 @@ Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, cons
   Linearized<3> out;
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
   if (std::abs(e.pitch) > max_pitch_rad || std::abs(z.pitch) > max_pitch_rad) return out;
-  out.y << geo::wrap_pi(z.roll - e.roll), geo::wrap_pi(z.pitch - e.pitch),
+  out.y << geo::wrap_pi(z.roll - e.roll - x.b_ahrs_tilt_rad.x()), geo::wrap_pi(z.pitch - e.pitch - x.b_ahrs_tilt_rad.y()),
       geo::wrap_pi(z.yaw - e.yaw - x.b_ahrs_yaw_rad);
   // d(euler) = E^-1 dtheta; det(E) = cos(pitch), bounded away from zero by the check above.
   out.h.block<3, 3>(0, err::kTheta.offset) = euler_to_global_rotation(e).inverse();
+  out.h(0, err::kAt.offset) = 1.0;
+  out.h(1, err::kAt.offset + 1) = 1.0;
   out.h(2, err::kBy.offset) = 1.0;
   out.r = sigma_rpy_rad.cwiseAbs2().asDiagonal();
   out.ok = true;
@@ -89,14 +91,15 @@ Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m) {
 }
 
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
-                                double tau_s, double camera_lever_m) {
+                                double tau_s, const CameraPointing& pointing) {
   Linearized<2> out;
   out.y = z_ne_m - position_ne_h(x, tau_s);
   out.h.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
   out.h.block<2, 2>(0, err::kV.offset) = tau_s * Eigen::Matrix2d::Identity();
-  if (camera_lever_m > 0.0) {
+  const double lever = pointing.lever_m;
+  if (lever > 0.0) {
     const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
-    const Eigen::Matrix2d hb = camera_tilt_jacobian(e.yaw, camera_lever_m);
+    const Eigen::Matrix2d hb = camera_tilt_jacobian(e.yaw, lever);
     const Vector2d shift = hb * x.b_cam_tilt_rad;
     out.y -= shift;
     out.h.block<2, 2>(0, err::kCt.offset) = hb;
@@ -104,6 +107,7 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
     // latter the heading model's row.
     const Eigen::Matrix2d rot90{{0.0, -1.0}, {1.0, 0.0}};  // d Rz / d yaw = Rz rot90
     out.h.block<2, 3>(0, err::kTheta.offset) = (rot90 * shift) * euler_to_global_rotation(e).inverse().row(2);
+    if (pointing.tilt_from_filter) out.h.block<2, 2>(0, err::kTheta.offset) += lever * Eigen::Matrix2d{{0.0, 1.0}, {-1.0, 0.0}};
   }
   out.r = r_ne_m2;
   out.ok = true;

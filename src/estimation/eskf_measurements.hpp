@@ -23,9 +23,10 @@ struct Linearized {
 inline constexpr double kEarthRadiusM = 6371000.0;
 
 // --- Autopilot attitude (ATTITUDE, 3-2-1 Euler) ---
-// z = (roll, pitch, yaw); h = euler(q) + (0, 0, b_yaw): the AHRS reports the true yaw plus its
-// heading bias. H_theta = E^-1 with E = [Rz Ry e_x, Rz e_y, e_z] mapping Euler-angle perturbations
-// to a global rotation; H_yaw,b = 1. Innovations are wrapped to (-pi, pi].
+// z = (roll, pitch, yaw); h = euler(q) + (b_roll, b_pitch, b_yaw): the AHRS reports the true
+// attitude plus its slow tilt error and its heading bias. H_theta = E^-1 with
+// E = [Rz Ry e_x, Rz e_y, e_z] mapping Euler-angle perturbations to a global rotation;
+// H_roll,b_roll = H_pitch,b_pitch = H_yaw,b_yaw = 1. Innovations are wrapped to (-pi, pi].
 // Not evaluated within max_pitch_rad of +-90 deg (3-2-1 gimbal lock; never in fixed-wing flight).
 Vector3d attitude_h(const NominalState& x);
 Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, const Vector3d& sigma_rpy_rad,
@@ -44,10 +45,22 @@ double altitude_h(const NominalState& x, double alt_origin_m);
 Linearized<1> altitude_model(const NominalState& x, double z_alt_m, double alt_origin_m, double sigma_m);
 
 // --- Absolute horizontal position (satellite match, operator hint, start-up fix) ---
+// How the camera pointed when a satellite fix was taken: its height above the ground it matched (the
+// lever that turns a pointing error into a position error; 0: the fix observes none, e.g. a position
+// from elsewhere) and whether the frame was placed with the filter's own roll/pitch (then the
+// filter's tilt error moves the fix too; otherwise the autopilot's sample did, noise of the fix's).
+struct CameraPointing {
+  double lever_m = 0.0;
+  bool tilt_from_filter = false;
+};
+
 // z = p_ne(t_m) in the local frame; h = p_ne + tau v_ne (+ the camera tilt's shift for a satellite fix).
+// A frame placed with the filter's tilt, whose true attitude is Exp(dtheta) R, looks along
+// e_z + dtheta x e_z: the fix moves by L (dtheta_e, -dtheta_n) (global error, NED; small angles),
+// H_theta[0:2] = L [0 1; -1 0]. The nominal shift is zero (dtheta's mean is zero).
 Vector2d position_ne_h(const NominalState& x, double tau_s);
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
-                                double tau_s, double camera_lever_m = 0.0);
+                                double tau_s, const CameraPointing& pointing = {});
 
 // --- The camera tilt's shift of a satellite fix ---
 // The matcher places the frame with the filter's attitude and the nominal mount. A camera tilted

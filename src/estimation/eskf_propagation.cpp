@@ -1,5 +1,8 @@
 #include "estimation/eskf_propagation.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 #include "estimation/strapdown.hpp"
 
 namespace orthonav::estimation::eskf {
@@ -27,6 +30,17 @@ TransitionBlocks transition_blocks(const NominalState& x, const Vector3d& gyro, 
 
 }  // namespace
 
+double AhrsTiltNoise::phi(double dt_s) const { return sigma_rad > 0.0 ? std::exp(-dt_s / std::max(tau_s, 1e-3)) : 1.0; }
+
+double AhrsTiltNoise::step_variance(double dt_s) const {
+  const double f = phi(dt_s);
+  return sigma_rad * sigma_rad * (1.0 - f * f);
+}
+
+void decay_ahrs_tilt(NominalState& x, const AhrsTiltNoise& ahrs_tilt, double dt_s) {
+  x.b_ahrs_tilt_rad *= ahrs_tilt.phi(dt_s);
+}
+
 NominalState propagate_nominal(const NominalState& x, const Vector3d& gyro_meas_radps,
                                const Vector3d& accel_meas_mps2, double dt_s) {
   NavState s{x.p_ned_m, x.v_ned_mps, x.q_body_to_ned};
@@ -49,11 +63,11 @@ ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, 
   f.block<3, 3>(err::kV.offset, err::kTheta.offset) = dt_s * b.a_theta;
   f.block<3, 3>(err::kV.offset, err::kBa.offset) = dt_s * b.a_ba;
   f.block<3, 3>(err::kTheta.offset, err::kBg.offset) = b.th_bg;
-  return f;
+  return f;  // db_ahrs_tilt' = phi db_ahrs_tilt: the caller's AhrsTiltNoise (propagate_covariance)
 }
 
 ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const VoScaleNoise& scale,
-                     const CameraTiltNoise& tilt, double dt_s) {
+                     const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt, double dt_s) {
   const double qa = n.accel_noise_density_mps2_per_rthz * n.accel_noise_density_mps2_per_rthz;
   const double qg = n.gyro_noise_density_radps_per_rthz * n.gyro_noise_density_radps_per_rthz;
   const double qba = n.accel_bias_random_walk_mps2_per_rts * n.accel_bias_random_walk_mps2_per_rts;
@@ -72,20 +86,24 @@ ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const V
   q(err::kK.offset, err::kK.offset) = scale.random_walk_per_rts * scale.random_walk_per_rts * dt_s;
   q.block<2, 2>(err::kCt.offset, err::kCt.offset) =
       tilt.random_walk_rad_per_rts * tilt.random_walk_rad_per_rts * dt_s * Eigen::Matrix2d::Identity();
+  q.block<2, 2>(err::kAt.offset, err::kAt.offset) = ahrs_tilt.step_variance(dt_s) * Eigen::Matrix2d::Identity();
   return q;
 }
 
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
                           const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
-                          const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt) {
+                          const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt,
+                          const AhrsTiltNoise& ahrs_tilt) {
   constexpr int n = kAugSize;
   constexpr int P = err::kP.offset, V = err::kV.offset, T = err::kTheta.offset, A = err::kBa.offset,
-                G = err::kBg.offset, Y = err::kBy.offset, K = err::kK.offset, C = err::kCt.offset;
+                G = err::kBg.offset, Y = err::kBy.offset, K = err::kK.offset, C = err::kCt.offset,
+                H = err::kAt.offset;
+  const double phi = ahrs_tilt.phi(dt_s);
   const TransitionBlocks b = transition_blocks(x, gyro_meas_radps, accel_meas_mps2, dt_s);
   const double h = 0.5 * dt_s * dt_s;
   const Eigen::Matrix3d p_th = h * b.a_theta, p_ba = h * b.a_ba, v_th = dt_s * b.a_theta, v_ba = dt_s * b.a_ba;
 
-  // Rows: M = F * P[0:19, :] (all augmented columns, so the clone cross-covariance follows too).
+  // Rows: M = F * P[0:21, :] (all augmented columns, so the clone cross-covariance follows too).
   Eigen::Matrix<double, err::kSize, n> m;
   m.middleRows<3>(P) = p.middleRows<3>(P) + dt_s * p.middleRows<3>(V) + p_th * p.middleRows<3>(T) +
                        p_ba * p.middleRows<3>(A);
@@ -96,6 +114,7 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   m.middleRows<1>(Y) = p.middleRows<1>(Y);
   m.middleRows<1>(K) = p.middleRows<1>(K);
   m.middleRows<2>(C) = p.middleRows<2>(C);
+  m.middleRows<2>(H) = phi * p.middleRows<2>(H);
 
   // Columns of the filter block: P_xx = M_xx * F^T.
   const auto mx = m.leftCols<err::kSize>();
@@ -110,7 +129,8 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   pxx.middleCols<1>(Y) = mx.middleCols<1>(Y);
   pxx.middleCols<1>(K) = mx.middleCols<1>(K);
   pxx.middleCols<2>(C) = mx.middleCols<2>(C);
-  pxx += process_noise(noise, heading, scale, tilt, dt_s);
+  pxx.middleCols<2>(H) = phi * mx.middleCols<2>(H);
+  pxx += process_noise(noise, heading, scale, tilt, ahrs_tilt, dt_s);
 
   p.topLeftCorner<err::kSize, err::kSize>() = 0.5 * (pxx + pxx.transpose());
   constexpr int nc = n - err::kSize;
@@ -125,10 +145,12 @@ NominalState propagate_gap_nominal(const NominalState& x, double dt_s) {
 }
 
 void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading,
-                              const VoScaleNoise& scale, const CameraTiltNoise& tilt) {
-  // F: dp' = dp + dt dv (everything else held); Q: unknown acceleration and rotation rate held over dt.
+                              const VoScaleNoise& scale, const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt) {
+  // F: dp' = dp + dt dv, the AHRS tilt decays (everything else held); Q: unknown acceleration and
+  // rotation rate held over dt.
   AugCov f = AugCov::Identity();
   f.block<3, 3>(err::kP.offset, err::kV.offset) = dt_s * Eigen::Matrix3d::Identity();
+  f.block<2, 2>(err::kAt.offset, err::kAt.offset) *= ahrs_tilt.phi(dt_s);
   p = f * p * f.transpose();  // rare (gaps only): the dense product is fine here
   const double qa = noise.accel_sigma_mps2 * noise.accel_sigma_mps2;
   const double qr = noise.rate_sigma_radps * noise.rate_sigma_radps;
@@ -143,6 +165,7 @@ void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, con
   p(err::kK.offset, err::kK.offset) += scale.random_walk_per_rts * scale.random_walk_per_rts * dt_s;
   for (int i = 0; i < err::kCt.size; ++i)
     p(err::kCt.offset + i, err::kCt.offset + i) += tilt.random_walk_rad_per_rts * tilt.random_walk_rad_per_rts * dt_s;
+  for (int i = 0; i < err::kAt.size; ++i) p(err::kAt.offset + i, err::kAt.offset + i) += ahrs_tilt.step_variance(dt_s);
   symmetrize(p);
 }
 

@@ -5,6 +5,8 @@
 // for the sample-held discretisation p += v dt + a dt^2/2, v += a dt, q = q (x) Exp(w dt).
 #pragma once
 
+#include <numbers>
+
 #include "estimation/eskf_state.hpp"
 
 namespace orthonav::estimation::eskf {
@@ -49,6 +51,19 @@ struct CameraTiltNoise {
   double random_walk_rad_per_rts = 3.5e-4;  // 0.02 deg/sqrt(s): 0.15 deg in a minute
 };
 
+// The autopilot's slow roll/pitch error (its reported angles minus the true ones), as a first-order
+// Gauss-Markov process per axis: an AHRS without GPS velocity mistakes sustained acceleration (turns,
+// climbs) for gravity and corrects it back over tens of seconds. Its white part is
+// AttitudeAidConfig::sigma_roll_pitch_rad. sigma_rad = 0 disables the state (the AHRS tilt is then
+// taken as unbiased, as before the state existed).
+struct AhrsTiltNoise {
+  double sigma_rad = 0.3 * std::numbers::pi / 180.0;  // per axis, stationary
+  double tau_s = 60.0;        // correlation time
+  // Discrete step: b' = phi b + w, phi = exp(-dt / tau), var(w) = sigma^2 (1 - phi^2).
+  double phi(double dt_s) const;
+  double step_variance(double dt_s) const;
+};
+
 // Uncertainty added while bridging an IMU gap at constant velocity (sample missing or late).
 struct GapNoise {
   // A fixed wing manoeuvring unseen: a 35 deg banked turn is 6.9 m/s^2 of lateral acceleration, so a
@@ -66,28 +81,34 @@ NominalState propagate_nominal(const NominalState& x, const Vector3d& gyro_meas_
 //   dp' = dp + dv dt - 1/2 dt^2 [R f]x dtheta - 1/2 dt^2 R db_a
 //   dv' = dv        -      dt [R f]x dtheta -      dt R db_a
 //   dtheta' = dtheta - dt R J_l(w dt) db_g          (global error: no rotation of dtheta itself)
-//   db_a' = db_a,  db_g' = db_g,  db_yaw' = db_yaw,  dk' = dk,  db_tilt' = db_tilt
+//   db_a' = db_a,  db_g' = db_g,  db_yaw' = db_yaw,  dk' = dk,  db_tilt' = db_tilt,
+//   db_ahrs_tilt' = phi db_ahrs_tilt                  (AhrsTiltNoise::phi)
 ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, const Vector3d& accel_meas_mps2,
                         double dt_s);
 
 // Discrete process noise Q of one step: the accelerometer's sample noise n_a^2/dt held over dt
 // enters v by dt and p by dt^2/2 (Qvv = n_a^2 dt, Qpv = n_a^2 dt^2/2, Qpp = n_a^2 dt^3/4), the
 // gyro's enters dtheta by dt (Qθθ = n_g^2 dt), bias random walks add n_b^2 dt (Sola §5.4.3), the
-// heading bias's, the VO scale's and the camera tilt's random walks likewise.
+// heading bias's, the VO scale's and the camera tilt's random walks likewise; the AHRS tilt's
+// Gauss-Markov step adds sigma^2 (1 - phi^2).
 ErrCov process_noise(const ImuNoise& noise, const HeadingBiasNoise& heading, const VoScaleNoise& scale,
-                     const CameraTiltNoise& tilt, double dt_s);
+                     const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt, double dt_s);
 
-// P <- F P F^T + Q on the 19x19 filter block and P_xc <- F P_xc on the clone cross-covariance
+// P <- F P F^T + Q on the 21x21 filter block and P_xc <- F P_xc on the clone cross-covariance
 // (clones do not move); block-sparse, no allocation. Equals the dense products exactly
 // (tested), at about a quarter of the cost.
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
                           const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
-                          const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt);
+                          const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt,
+                          const AhrsTiltNoise& ahrs_tilt);
+
+// The AHRS tilt error's expected value over dt: b' = phi b (applied after either nominal step).
+void decay_ahrs_tilt(NominalState& x, const AhrsTiltNoise& ahrs_tilt, double dt_s);
 
 // Bridging a gap of dt without IMU: constant velocity, attitude held, GapNoise added.
 NominalState propagate_gap_nominal(const NominalState& x, double dt_s);
 void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading,
-                              const VoScaleNoise& scale, const CameraTiltNoise& tilt);
+                              const VoScaleNoise& scale, const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt);
 
 // Keeps P symmetric (mirrors the average of the two triangles).
 void symmetrize(AugCov& p);

@@ -19,6 +19,7 @@ NominalVector to_vector(const NominalState& x) {
   v(nominal::kBy.offset) = x.b_ahrs_yaw_rad;
   v(nominal::kK.offset) = x.k_vo;
   v.segment<2>(nominal::kCt.offset) = x.b_cam_tilt_rad;
+  v.segment<2>(nominal::kAt.offset) = x.b_ahrs_tilt_rad;
   return v;
 }
 
@@ -34,6 +35,7 @@ NominalState from_vector(const NominalVector& v) {
   x.b_ahrs_yaw_rad = v(nominal::kBy.offset);
   x.k_vo = v(nominal::kK.offset);
   x.b_cam_tilt_rad = v.segment<2>(nominal::kCt.offset);
+  x.b_ahrs_tilt_rad = v.segment<2>(nominal::kAt.offset);
   return x;
 }
 
@@ -48,6 +50,7 @@ NominalState inject(const NominalState& x, const ErrVector& dx) {
   y.b_ahrs_yaw_rad = x.b_ahrs_yaw_rad + dx(err::kBy.offset);
   y.k_vo = x.k_vo + dx(err::kK.offset);
   y.b_cam_tilt_rad = x.b_cam_tilt_rad + dx.segment<2>(err::kCt.offset);
+  y.b_ahrs_tilt_rad = x.b_ahrs_tilt_rad + dx.segment<2>(err::kAt.offset);
   return y;
 }
 
@@ -61,6 +64,7 @@ ErrVector difference(const NominalState& a, const NominalState& b) {
   d(err::kBy.offset) = a.b_ahrs_yaw_rad - b.b_ahrs_yaw_rad;
   d(err::kK.offset) = a.k_vo - b.k_vo;
   d.segment<2>(err::kCt.offset) = a.b_cam_tilt_rad - b.b_cam_tilt_rad;
+  d.segment<2>(err::kAt.offset) = a.b_ahrs_tilt_rad - b.b_ahrs_tilt_rad;
   return d;
 }
 

@@ -1,4 +1,4 @@
-// The error-state Kalman filter's state layout: the 20-element nominal state, the 19-element error
+// The error-state Kalman filter's state layout: the 22-element nominal state, the 21-element error
 // state and the VO position clones that extend it. The ONE source of truth for every index used by
 // propagation, measurement models, the history buffer and the tests.
 //
@@ -23,7 +23,7 @@ struct Slice {
   constexpr int end() const { return offset + size; }
 };
 
-// ---- Nominal state (20) --------------------------------------------------------------------
+// ---- Nominal state (22) --------------------------------------------------------------------
 // index  element           frame / unit
 //  0..2  p_ned_m           position in the local NED frame anchored at the start-up fix, m
 //  3..5  v_ned_mps         velocity in NED, m/s
@@ -37,6 +37,10 @@ struct Slice {
 // 18..19 b_cam_tilt_rad    the camera's tilt that the filter's attitude and the nominal mount miss: small
 //                          rotations about body x (roll) and y (pitch), rad (mount misalignment, the
 //                          autopilot attitude's slow error); observed by satellite fixes at other headings
+// 20..21 b_ahrs_tilt_rad   the autopilot's slow roll/pitch error: its reported roll, pitch minus the true
+//                          ones, rad (a Gauss-Markov process: AHRS tilt error without GPS velocity, e.g.
+//                          after turns); observed through the gravity a wrong tilt leaks into the
+//                          velocity that VO and fixes see, and the camera lever of each fix
 namespace nominal {
 inline constexpr Slice kP{0, 3};
 inline constexpr Slice kV{3, 3};
@@ -46,14 +50,15 @@ inline constexpr Slice kBg{13, 3};
 inline constexpr Slice kBy{16, 1};
 inline constexpr Slice kK{17, 1};
 inline constexpr Slice kCt{18, 2};
-inline constexpr int kSize = 20;
+inline constexpr Slice kAt{20, 2};
+inline constexpr int kSize = 22;
 static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kQ.offset && kQ.end() == kBa.offset &&
                   kBa.end() == kBg.offset && kBg.end() == kBy.offset && kBy.end() == kK.offset &&
-                  kK.end() == kCt.offset && kCt.end() == kSize,
-              "nominal slices must tile the 20-element state");
+                  kK.end() == kCt.offset && kCt.end() == kAt.offset && kAt.end() == kSize,
+              "nominal slices must tile the 22-element state");
 }  // namespace nominal
 
-// ---- Error state (19) ----------------------------------------------------------------------
+// ---- Error state (21) ----------------------------------------------------------------------
 // index  element           frame / unit
 //  0..2  dp_ned_m          position error, NED, m
 //  3..5  dv_ned_mps        velocity error, NED, m/s
@@ -63,6 +68,7 @@ static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kQ.offset &
 // 15     db_ahrs_yaw_rad   AHRS heading-bias error, rad (a random walk)
 // 16     dk_vo             VO scale error, dimensionless (a random walk)
 // 17..18 db_cam_tilt_rad   camera tilt error about body x, y, rad (a random walk)
+// 19..20 db_ahrs_tilt_rad  AHRS roll/pitch-error error, rad (first-order Gauss-Markov)
 namespace err {
 inline constexpr Slice kP{0, 3};
 inline constexpr Slice kV{3, 3};
@@ -72,21 +78,23 @@ inline constexpr Slice kBg{12, 3};
 inline constexpr Slice kBy{15, 1};
 inline constexpr Slice kK{16, 1};
 inline constexpr Slice kCt{17, 2};
-inline constexpr int kSize = 19;
+inline constexpr Slice kAt{19, 2};
+inline constexpr int kSize = 21;
 static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kTheta.offset &&
                   kTheta.end() == kBa.offset && kBa.end() == kBg.offset && kBg.end() == kBy.offset &&
-                  kBy.end() == kK.offset && kK.end() == kCt.offset && kCt.end() == kSize,
-              "error slices must tile the 19-element error state");
+                  kBy.end() == kK.offset && kK.end() == kCt.offset && kCt.end() == kAt.offset &&
+                  kAt.end() == kSize,
+              "error slices must tile the 21-element error state");
 static_assert(kSize == nominal::kSize - 1, "the quaternion's 4 parameters carry 3 degrees of freedom");
 }  // namespace err
 
 // ---- VO clones (stochastic cloning) -----------------------------------------------------------
 // A clone is a copy of the horizontal position p_ne(t0) at a camera-frame time t0, kept in the
 // covariance with its correlations so a VO displacement p_ne(t1) - p_ne(t0) can be fused exactly.
-// Clone k occupies augmented indices 19 + 2k .. 19 + 2k + 1 (north, east; NED metres).
+// Clone k occupies augmented indices 21 + 2k .. 21 + 2k + 1 (north, east; NED metres).
 inline constexpr int kMaxClones = 4;
 inline constexpr int kCloneDim = 2;
-inline constexpr int kAugSize = err::kSize + kMaxClones * kCloneDim;  // 27
+inline constexpr int kAugSize = err::kSize + kMaxClones * kCloneDim;  // 29
 constexpr Slice clone_slice(int k) { return {err::kSize + kCloneDim * k, kCloneDim}; }
 static_assert(clone_slice(kMaxClones - 1).end() == kAugSize, "clone slots must end the augmented state");
 
@@ -107,6 +115,7 @@ struct NominalState {
   double b_ahrs_yaw_rad = 0.0;
   double k_vo = 1.0;
   Eigen::Vector2d b_cam_tilt_rad = Eigen::Vector2d::Zero();  // (about body x, about body y)
+  Eigen::Vector2d b_ahrs_tilt_rad = Eigen::Vector2d::Zero();  // (roll, pitch)
 };
 
 struct CloneSlot {
@@ -119,7 +128,7 @@ using Clones = std::array<CloneSlot, kMaxClones>;
 NominalVector to_vector(const NominalState& x);
 NominalState from_vector(const NominalVector& v);  // normalises the quaternion
 
-// x (+) dx: p += dp, v += dv, q = Exp(dtheta) (x) q, biases (and the heading bias, VO scale, camera tilt) += d.
+// x (+) dx: p += dp, v += dv, q = Exp(dtheta) (x) q, biases (and the heading bias, VO scale, camera tilt, AHRS tilt) += d.
 NominalState inject(const NominalState& x, const ErrVector& dx);
 // a (-) b: the error that takes b to a (inverse of inject, exact for the rotation part).
 ErrVector difference(const NominalState& a, const NominalState& b);

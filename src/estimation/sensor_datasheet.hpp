@@ -15,6 +15,7 @@ struct SensorDatasheet {
   double baro_sigma_m = eskf::AltitudeAidConfig{}.sigma_m;
   eskf::VoScaleNoise vo_scale;
   eskf::CameraTiltNoise camera_tilt;
+  eskf::AhrsTiltNoise ahrs_tilt;
 };
 
 // Puts the datasheet into a filter configuration (the rest of it unchanged).
@@ -25,6 +26,7 @@ inline void apply(const SensorDatasheet& s, eskf::EskfConfig& e) {
   e.altitude.sigma_m = s.baro_sigma_m;
   e.vo_scale = s.vo_scale;
   e.camera_tilt = s.camera_tilt;
+  e.ahrs_tilt = s.ahrs_tilt;
 }
 
 }  // namespace orthonav::estimation

@@ -94,9 +94,9 @@ void NavPipeline::on_attitude(const estimation::AttitudeInput& att) {
   filter_tilt_.reset();
   if (config_.filter_tilt && f.initialized() && f.aligned() && std::abs(f.time_s() - att.t_s) <= 0.02) {
     const geo::EulerRad e = geo::euler_from_quat(f.state().q_body_to_ned);
-    const auto p = f.covariance();
-    constexpr int T = estimation::eskf::err::kTheta.offset;
-    const double sigma = std::sqrt(std::max({p(T, T), p(T + 1, T + 1), 0.0}));
+    // What differs from frame to frame (VO): the part the AHRS tilt error, common to a VO pair,
+    // does not explain. A fix carries the whole tilt error in its model (position_ne_model).
+    const double sigma = f.tilt_sigma_given_ahrs_rad();
     if (std::isfinite(e.roll) && std::isfinite(e.pitch) && std::isfinite(sigma))
       filter_tilt_ = FilterTilt{e.roll, e.pitch, sigma};
   }
@@ -229,8 +229,10 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
     req.attitude = attitude;
     req.height_agl_m = height_agl_m(region.center);  // the terrain under this hypothesis
     req.height_below = terrain_below(region.center);
-    // The tilt's error moves the fix by height x error: the filter's when the tilt is the filter's.
-    req.attitude_sigma_rad = tilt_sigma_rad() >= 0.0 ? tilt_sigma_rad() : config_.attitude_sigma_rad;
+    // The tilt's error moves the fix by height x error: in the filter's fix model when the tilt is
+    // the filter's (so not noise of the fix as well), the autopilot sample's noise otherwise.
+    const bool tilt_from_filter = tilt_sigma_rad() >= 0.0;
+    req.attitude_sigma_rad = tilt_from_filter ? 0.0 : config_.attitude_sigma_rad;
     req.yaw_sigma_rad = sweep_wide && region.offset_m == 0.0 ? std::max(yaw_sigma_rad, config_.search_yaw_sigma_rad)
                                                               : yaw_sigma_rad;
     req.predicted = region.center;
@@ -238,7 +240,7 @@ void NavPipeline::maybe_match(const CameraFrame& frame, bool vo_lost, double cel
     req.search_radius_override_m = region.radius_m;
     ++stats_.matches_tried;
     const RequestMeta meta{frame.t_s, plan.id, region.center, region.offset_m, heading_off, attitude.yaw,
-                           req.height_agl_m};
+                           req.height_agl_m, tilt_from_filter};
     if (worker_) {
       const std::uint64_t id = next_job_id_++;
       in_flight_[id] = meta;
@@ -339,7 +341,8 @@ void NavPipeline::handle_result(const RequestMeta& m, std::size_t attempt, visio
   }
   if (fix.ok) {
     ++stats_.matches_ok;
-    const auto outcome = filter_.on_sat_fix({fix.t_frame_s, fix.position, fix.cov_ne_m2, m.height_agl_m});
+    const auto outcome =
+        filter_.on_sat_fix({fix.t_frame_s, fix.position, fix.cov_ne_m2, m.height_agl_m, m.tilt_from_filter});
     fused = accepted(outcome);
     fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
     attempts_[attempt].fused = fused;

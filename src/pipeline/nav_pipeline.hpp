@@ -219,6 +219,7 @@ class NavPipeline final : public Navigator {
     double heading_offset_rad = 0.0;  // the correction the request's yaw carried
     double yaw_given_rad = 0.0;       // the corrected yaw the request carried
     double height_agl_m = 0.0;        // the camera's height above the region's ground (camera-tilt lever)
+    bool tilt_from_filter = false;    // the request's roll/pitch were the filter's
   };
   struct PendingFix {
     double deliver_at_s;
