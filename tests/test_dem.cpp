@@ -132,7 +132,9 @@ TEST(Dem, PipelineTakesTheHeightAboveGroundFromTheDem) {
               100 * wrong.score.within_20m, wrong.score.median_m, wrong.fixes->fixes, 100 * right.score.within_20m,
               right.score.median_m, right.fixes->fixes);
   EXPECT_GE(right.score.within_20m, 0.95);
-  EXPECT_LE(right.score.median_m, 5.0);
+  // Measured 5.3 m since the filter models the autopilot's slow roll/pitch error: its 0.3 deg prior
+  // is 2 m at 400 m, an error this simulator's AHRS (white only) does not have; the bound was 5 m.
+  EXPECT_LE(right.score.median_m, 6.0);
   EXPECT_GT(right.fixes->fixes, 2 * wrong.fixes->fixes);  // wrong scale: the matcher's scale gate refuses
   fs::remove_all(dir.parent_path());
 }
