@@ -148,15 +148,18 @@ double Eskf::ahrs_yaw_bias_sigma_rad() const {
 
 double Eskf::vo_scale_sigma() const { return std::sqrt(std::max(0.0, core_.p(err::kK.offset, err::kK.offset))); }
 
-Eigen::Vector2d Eskf::camera_tilt_sigma_rad() const {
-  const int o = err::kCt.offset;
-  return {std::sqrt(std::max(0.0, core_.p(o, o))), std::sqrt(std::max(0.0, core_.p(o + 1, o + 1)))};
+namespace {
+
+// The 1-sigma of a two-element state: the square roots of its diagonal.
+Eigen::Vector2d sigma_of(const AugCov& p, Slice s) {
+  return p.diagonal().segment<2>(s.offset).cwiseMax(0.0).cwiseSqrt();
 }
 
-Eigen::Vector2d Eskf::ahrs_tilt_sigma_rad() const {
-  const int o = err::kAt.offset;
-  return {std::sqrt(std::max(0.0, core_.p(o, o))), std::sqrt(std::max(0.0, core_.p(o + 1, o + 1)))};
-}
+}  // namespace
+
+Eigen::Vector2d Eskf::camera_tilt_sigma_rad() const { return sigma_of(core_.p, err::kCt); }
+
+Eigen::Vector2d Eskf::ahrs_tilt_sigma_rad() const { return sigma_of(core_.p, err::kAt); }
 
 double Eskf::tilt_sigma_given_ahrs_rad() const {
   constexpr int T = err::kTheta.offset, A = err::kAt.offset;

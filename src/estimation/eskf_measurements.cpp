@@ -78,10 +78,14 @@ Eigen::Matrix2d rot_ne(double a) {
   return r;
 }
 
-// d s / d b (camera_tilt_shift_ne): L Rz(yaw) [0 1; -1 0].
+// Where a camera turned by a small rotation a (its x, y components) looks on the ground, per unit of
+// height: (a x e_z) restricted to the horizontal = (a_y, -a_x). In body axes for the camera tilt, in
+// NED for the filter's attitude error.
+const Eigen::Matrix2d kNadirShift{{0.0, 1.0}, {-1.0, 0.0}};
+
+// d s / d b (camera_tilt_shift_ne): L Rz(yaw) kNadirShift.
 Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
-  const Eigen::Matrix2d m{{0.0, 1.0}, {-1.0, 0.0}};
-  return camera_lever_m * rot_ne(yaw_rad) * m;
+  return camera_lever_m * rot_ne(yaw_rad) * kNadirShift;
 }
 
 }  // namespace
@@ -107,7 +111,7 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
     // latter the heading model's row.
     const Eigen::Matrix2d rot90{{0.0, -1.0}, {1.0, 0.0}};  // d Rz / d yaw = Rz rot90
     out.h.block<2, 3>(0, err::kTheta.offset) = (rot90 * shift) * euler_to_global_rotation(e).inverse().row(2);
-    if (pointing.tilt_from_filter) out.h.block<2, 2>(0, err::kTheta.offset) += lever * Eigen::Matrix2d{{0.0, 1.0}, {-1.0, 0.0}};
+    if (pointing.tilt_from_filter) out.h.block<2, 2>(0, err::kTheta.offset) += lever * kNadirShift;
   }
   out.r = r_ne_m2;
   out.ok = true;
