@@ -17,6 +17,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
+#include "estimation/chi_square.hpp"
 #include "estimation/eskf.hpp"
 #include "estimation/eskf_measurements.hpp"
 #include "estimation/strapdown.hpp"
@@ -257,6 +258,36 @@ inline double nees(const Epoch& e, int offset, int size) {
   const Eigen::VectorXd x = e.error.segment(offset, size);
   return x.dot(p.ldlt().solve(x));
 }
+
+// Consistency of one state block over seeded runs: add each run's NEES of the block at every
+// evaluation epoch, then compare the run average at each epoch with the chi-square 95 % band of
+// dof x runs (divided by runs).
+struct NeesOverRuns {
+  std::vector<std::vector<double>> per_epoch;  // [epoch][run]
+  void add(const RunResult& r, int offset, int size) {
+    if (per_epoch.empty()) per_epoch.resize(r.epochs.size());
+    for (size_t k = 0; k < r.epochs.size() && k < per_epoch.size(); ++k)
+      per_epoch[k].push_back(nees(r.epochs[k], offset, size));
+  }
+  struct Band {
+    double mean = 0.0, lo = 0.0, hi = 0.0;  // mean over the epochs of the run average; the band
+    int inside = 0, epochs = 0;             // epochs whose run average lies inside it
+  };
+  Band band(int dof) const {
+    Band b;
+    b.epochs = static_cast<int>(per_epoch.size());
+    for (const auto& v : per_epoch) {
+      const int runs = static_cast<int>(v.size());
+      const double lo = chi2_quantile(dof * runs, 0.025) / runs, hi = chi2_quantile(dof * runs, 0.975) / runs;
+      double m = 0.0;
+      for (double x : v) m += x / runs;
+      b.mean += m / b.epochs;
+      b.inside += m >= lo && m <= hi;
+      b.lo = lo, b.hi = hi;
+    }
+    return b;
+  }
+};
 
 // The filter started exactly on the flight's first truth (at the tests' origin, with its velocity and
 // attitude): for tests of the filter's mechanics rather than of its start-up.

@@ -8,7 +8,6 @@
 #include <random>
 
 #include "eskf_test_support.hpp"
-#include "estimation/chi_square.hpp"
 
 using namespace eskf_test;
 
@@ -76,28 +75,15 @@ TEST(EskfCameraTilt, NeesOfTheTiltIsInsideItsBand) {
   cfg.camera_tilt.random_walk_rad_per_rts = 0.0;
   std::mt19937_64 rng(9);
   std::normal_distribution<double> nd(0.0, cfg.camera_tilt.initial_sigma_rad);
-  std::vector<std::vector<double>> nees_t;
-  for (int run = 0; run < kRuns; ++run) {
-    const TiltRun s = fly(200 + run, Eigen::Vector2d(nd(rng), nd(rng)), cfg);
-    if (nees_t.empty()) nees_t.resize(s.r.epochs.size());
-    for (size_t k = 0; k < s.r.epochs.size() && k < nees_t.size(); ++k)
-      nees_t[k].push_back(nees(s.r.epochs[k], err::kCt.offset, err::kCt.size));
-  }
+  NeesOverRuns nees_t;
+  for (int run = 0; run < kRuns; ++run)
+    nees_t.add(fly(200 + run, Eigen::Vector2d(nd(rng), nd(rng)), cfg).r, err::kCt.offset, err::kCt.size);
   // THEN the NEES (2 dof) averaged over runs and epochs lies inside the chi-square 95 % band, and so
   // does the run average at most epochs (neighbouring epochs are correlated)
-  const double lo = chi2_quantile(2 * kRuns, 0.025) / kRuns, hi = chi2_quantile(2 * kRuns, 0.975) / kRuns;
-  int inside = 0;
-  double total = 0.0;
-  for (const auto& v : nees_t) {
-    double m = 0.0;
-    for (double x : v) m += x;
-    m /= double(v.size());
-    total += m;
-    inside += m >= lo && m <= hi;
-  }
-  std::printf("[camera tilt] NEES (%d runs, %zu epochs): mean %.2f (band %.2f-%.2f) inside %d/%zu\n", kRuns,
-              nees_t.size(), total / double(nees_t.size()), lo, hi, inside, nees_t.size());
-  EXPECT_GT(total / double(nees_t.size()), lo);
-  EXPECT_LT(total / double(nees_t.size()), hi);
-  EXPECT_GE(inside, int(0.75 * double(nees_t.size())));
+  const auto b = nees_t.band(err::kCt.size);
+  std::printf("[camera tilt] NEES (%d runs, %d epochs): mean %.2f (band %.2f-%.2f) inside %d/%d\n", kRuns, b.epochs,
+              b.mean, b.lo, b.hi, b.inside, b.epochs);
+  EXPECT_GT(b.mean, b.lo);
+  EXPECT_LT(b.mean, b.hi);
+  EXPECT_GE(b.inside, int(0.75 * b.epochs));
 }

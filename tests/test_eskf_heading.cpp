@@ -9,7 +9,6 @@
 #include <random>
 
 #include "eskf_test_support.hpp"
-#include "estimation/chi_square.hpp"
 
 using namespace eskf_test;
 
@@ -56,29 +55,16 @@ double worst_after(const RunResult& r, double t_s) {
 TEST(EskfHeading, BiasNeesOver50RunsLiesInsideIts95PercentBand) {
   // GIVEN 50 runs whose AHRS bias is drawn from the filter's own model (2 deg, 0.1 deg/sqrt(s))
   const int runs = 50;
-  std::vector<std::vector<double>> nees_b;
-  for (int i = 0; i < runs; ++i) {
-    const HeadingRun h = fly(7000 + i, std::nullopt);
-    if (nees_b.empty()) nees_b.resize(h.r.epochs.size());
-    for (size_t k = 0; k < h.r.epochs.size(); ++k) nees_b[k].push_back(nees(h.r.epochs[k], err::kBy.offset, 1));
-  }
+  NeesOverRuns nees_b;
+  for (int i = 0; i < runs; ++i) nees_b.add(fly(7000 + i, std::nullopt).r, err::kBy.offset, 1);
   // WHEN the run-averaged NEES of the bias is compared with chi2(runs) / runs at each epoch
-  const double lo = chi2_quantile(runs, 0.025) / runs, hi = chi2_quantile(runs, 0.975) / runs;
-  int inside = 0;
-  double mean = 0.0;
-  const double n_epochs = static_cast<double>(nees_b.size());
-  for (const auto& e : nees_b) {
-    double a = 0.0;
-    for (double v : e) a += v / runs;
-    inside += a >= lo && a <= hi;
-    mean += a / n_epochs;
-  }
-  std::printf("[heading] bias NEES (%d runs, %zu epochs): mean %.2f (band %.2f-%.2f) inside %d/%zu\n", runs,
-              nees_b.size(), mean, lo, hi, inside, nees_b.size());
+  const auto b = nees_b.band(1);
+  std::printf("[heading] bias NEES (%d runs, %d epochs): mean %.2f (band %.2f-%.2f) inside %d/%d\n", runs, b.epochs,
+              b.mean, b.lo, b.hi, b.inside, b.epochs);
   // THEN it is inside the band at nearly every epoch (95 % bands: a few fall out by chance) and on average
-  EXPECT_GE(inside, 0.85 * n_epochs);
-  EXPECT_GT(mean, lo);
-  EXPECT_LT(mean, hi);
+  EXPECT_GE(b.inside, 0.85 * b.epochs);
+  EXPECT_GT(b.mean, b.lo);
+  EXPECT_LT(b.mean, b.hi);
 }
 
 TEST(EskfHeading, AFiveDegreeBiasIsLearnedAsWellAsNone) {

@@ -8,7 +8,6 @@
 #include <random>
 
 #include "eskf_test_support.hpp"
-#include "estimation/chi_square.hpp"
 
 using namespace eskf_test;
 
@@ -63,28 +62,14 @@ TEST(EskfVoScale, NeesOfTheScaleIsInsideItsBand) {
   cfg.vo_scale.random_walk_per_rts = 0.0;
   std::mt19937_64 rng(5);
   std::normal_distribution<double> nd(0.0, cfg.vo_scale.initial_sigma);
-  std::vector<std::vector<double>> nees_k;
-  for (int run = 0; run < kRuns; ++run) {
-    const ScaleRun s = fly(100 + run, 1.0 + nd(rng), cfg);
-    if (nees_k.empty()) nees_k.resize(s.r.epochs.size());
-    for (size_t k = 0; k < s.r.epochs.size() && k < nees_k.size(); ++k)
-      nees_k[k].push_back(nees(s.r.epochs[k], err::kK.offset, 1));
-  }
+  NeesOverRuns nees_k;
+  for (int run = 0; run < kRuns; ++run) nees_k.add(fly(100 + run, 1.0 + nd(rng), cfg).r, err::kK.offset, 1);
   // THEN the NEES averaged over runs and epochs lies inside the chi-square 95 % band, and so does the
   // run average at most epochs (neighbouring epochs are correlated, so not at 95 % of them)
-  const double lo = chi2_quantile(kRuns, 0.025) / kRuns, hi = chi2_quantile(kRuns, 0.975) / kRuns;
-  int inside = 0;
-  double total = 0.0;
-  for (const auto& v : nees_k) {
-    double m = 0.0;
-    for (double x : v) m += x;
-    m /= double(v.size());
-    total += m;
-    inside += m >= lo && m <= hi;
-  }
-  std::printf("[vo scale] NEES (%d runs, %zu epochs): mean %.2f (band %.2f-%.2f) inside %d/%zu\n", kRuns,
-              nees_k.size(), total / double(nees_k.size()), lo, hi, inside, nees_k.size());
-  EXPECT_GT(total / double(nees_k.size()), lo);
-  EXPECT_LT(total / double(nees_k.size()), hi);
-  EXPECT_GE(inside, int(0.75 * double(nees_k.size())));
+  const auto b = nees_k.band(1);
+  std::printf("[vo scale] NEES (%d runs, %d epochs): mean %.2f (band %.2f-%.2f) inside %d/%d\n", kRuns, b.epochs,
+              b.mean, b.lo, b.hi, b.inside, b.epochs);
+  EXPECT_GT(b.mean, b.lo);
+  EXPECT_LT(b.mean, b.hi);
+  EXPECT_GE(b.inside, int(0.75 * b.epochs));
 }
