@@ -19,25 +19,50 @@
 # (default 1) starts at seed BASE+K (to add seeds to a run).
 #
 #   scripts/eval_flights.sh --aggregate RUNS.tsv ...   one table from the runs.tsv of several processes
+#   scripts/eval_flights.sh --replay-with BIN TAG SET_DIR ...   the same datasets replayed with another build
+#     (e.g. main before a change), its table from SET_DIR/runs_TAG.tsv: a before/after on identical worlds
 set -euo pipefail
 source "$(dirname "$0")/flight_data.sh"
 if [ "${1:-}" = "--aggregate" ]; then
   AGGREGATE_ONLY=1
   shift
+elif [ "${1:-}" = "--replay-with" ]; then
+  [ $# -ge 4 ] || { echo "eval_flights --replay-with: give BIN TAG SET_DIR..." >&2; exit 2; }
+  REPLAY_WITH=$2 REPLAY_TAG=$3
+  shift 3
+  SET_DIRS=("$@")
 else
   flight_setup eval_flights build/eval-flights "$@"
 fi
+# One tab-separated line per run (flight NAME) from the summary lines of a replay's LOG.
+run_line() {
+  awk -v f="$1" '
+    /^frames/ { match($0, /within 10\/20\/50 m [0-9.]+ \/ [0-9.]+/); s = substr($0, RSTART, RLENGTH); sub(/.* \/ /, "", s); w20 = s }
+    /^error/ { match($0, /median [0-9.]+/); md = substr($0, RSTART + 7, RLENGTH - 7)
+               match($0, /max [0-9.]+/); mx = substr($0, RSTART + 4, RLENGTH - 4)
+               match($0, /holds [0-9.]+/); c1 = substr($0, RSTART + 6, RLENGTH - 6)
+               match($0, /\(1x\), [0-9.]+/); c2 = substr($0, RSTART + 6, RLENGTH - 6) }
+    /^satellite matching/ { match($0, /[0-9]+ fixes/); fx = substr($0, RSTART, RLENGTH) + 0
+               match($0, /[0-9]+ voted/); vt = substr($0, RSTART, RLENGTH) + 0
+               match($0, /false fixes \(>30 m\) [0-9]+/); s = substr($0, RSTART, RLENGTH); sub(/.* /, "", s); fl = s + 0
+               if (match($0, /false fixes \(>30 m\) [0-9]+ \([0-9]+ fused/)) { s = substr($0, RSTART, RLENGTH); sub(/.*\(/, "", s); ff = s + 0 } }
+    /^re-localization searches/ { if (match($0, /max [0-9.]+ s/)) ra = substr($0, RSTART + 4, RLENGTH - 6) + 0 }
+    /realtime factor/ { if (match($0, /factor [0-9.]+x/)) rtf = substr($0, RSTART + 7, RLENGTH - 8) + 0 }
+    END { printf "%s\t%s\t%s\t%s\t%s\t%s\t%d\t%d\t%d\t%s\t%s\t%d\n", f, w20, md, mx, c1, c2, fx - vt, vt, fl, ra + 0, rtf + 0, ff + 0 }
+  ' "$2"
+}
+
 # Aggregates runs.tsv (flight, within20 %, median m, max m, calib1 %, calib2 %, direct, voted, false,
-# reanchor max s, RTF) into the per-flight table: median and worst (min or max) over the seeds.
+# reanchor max s, RTF, false fused) into the per-flight table: median and worst (min or max) over the seeds.
 aggregate() {
   awk -F'\t' '
     function med(a, n,   i, j, t) { for (i = 2; i <= n; i++) for (j = i; j > 1 && a[j-1] > a[j]; j--) { t = a[j]; a[j] = a[j-1]; a[j-1] = t }
                                     return n % 2 ? a[(n+1)/2] : (a[n/2] + a[n/2+1]) / 2 }
     { f = $1; n[f]++; k = n[f]; if (!(f in seen)) { seen[f] = 1; order[++nf] = f }
-      w20[f, k] = $2; md[f, k] = $3; mx[f, k] = $4; c1[f, k] = $5; c2[f, k] = $6; dir[f] += $7; vot[f] += $8; fal[f] += $9
+      w20[f, k] = $2; md[f, k] = $3; mx[f, k] = $4; c1[f, k] = $5; c2[f, k] = $6; dir[f] += $7; vot[f] += $8; fal[f] += $9; ffu[f] += $12
       ra[f, k] = $10; rtf[f, k] = $11 }
     END {
-      print "| flight | seeds | within 20 m median (worst) | median error median (worst) | max error worst | calib 1x / 2x median | fixes direct / voted | false fixes | re-anchor max worst | RTF worst |"
+      print "| flight | seeds | within 20 m median (worst) | median error median (worst) | max error worst | calib 1x / 2x median | fixes direct / voted | false fixes (fused) | re-anchor max worst | RTF worst |"
       print "|---|---|---|---|---|---|---|---|---|---|"
       for (i = 1; i <= nf; i++) {
         f = order[i]; m = n[f]
@@ -45,11 +70,34 @@ aggregate() {
         for (k = 1; k <= m; k++) { a1[k] = w20[f, k]; a2[k] = md[f, k]; a3[k] = c1[f, k]; a4[k] = c2[f, k]
           if (w20[f, k] < wmin) wmin = w20[f, k]; if (md[f, k] > mdmax) mdmax = md[f, k]; if (mx[f, k] > mxmax) mxmax = mx[f, k]
           if (ra[f, k] > ramax) ramax = ra[f, k]; if (rtf[f, k] < rtfmin) rtfmin = rtf[f, k] }
-        printf "| %s | %d | %.1f %% (%.1f %%) | %.1f m (%.1f m) | %.1f m | %.0f / %.0f %% | %d / %d | %d | %.1f s | %.1fx |\n",
-               f, m, med(a1, m), wmin, med(a2, m), mdmax, mxmax, med(a3, m), med(a4, m), dir[f], vot[f], fal[f], ramax, rtfmin
+        printf "| %s | %d | %.1f %% (%.1f %%) | %.1f m (%.1f m) | %.1f m | %.0f / %.0f %% | %d / %d | %d (%d) | %.1f s | %.1fx |\n",
+               f, m, med(a1, m), wmin, med(a2, m), mdmax, mxmax, med(a3, m), med(a4, m), dir[f], vot[f], fal[f], ffu[f], ramax, rtfmin
       }
     }' "$1"
 }
+
+# --replay-with BIN TAG SET_DIR...: every dataset an earlier run left in SET_DIR (OUT/dev, OUT/heldout)
+# replayed with another build BIN (e.g. main before a change) into NAME-SEED.replay_TAG.log, and the
+# same table for it (SET_DIR/runs_TAG.tsv). Replays are deterministic: the two tables differ by the build.
+if [ -n "${REPLAY_WITH:-}" ]; then
+  for setdir in "${SET_DIRS[@]}"; do
+    runs=$setdir/runs_$REPLAY_TAG.tsv
+    rm -f "$runs"
+    for d in "$setdir"/*/dataset; do
+      [ -f "$d/flight.yaml" ] || continue
+      run=$(basename "$(dirname "$d")")
+      if ! "$REPLAY_WITH" replay "$d" --out "$setdir/$run/report_$REPLAY_TAG" > "$setdir/$run.replay_$REPLAY_TAG.log" 2>&1; then
+        echo "$run: replay failed (see $setdir/$run.replay_$REPLAY_TAG.log)" >&2
+        continue
+      fi
+      run_line "${run%-*}" "$setdir/$run.replay_$REPLAY_TAG.log" >> "$runs"
+    done
+    echo
+    echo "## $setdir replayed with $REPLAY_WITH"
+    [ -f "$runs" ] && aggregate <(sort -s -t$'\t' -k1,1 "$runs")
+  done
+  exit 0
+fi
 
 if [ -n "${AGGREGATE_ONLY:-}" ]; then
   [ $# -gt 0 ] || { echo "eval_flights --aggregate: give the runs.tsv files" >&2; exit 2; }
@@ -126,20 +174,7 @@ for set in $SETS; do
         echo "$set $name-$seed: replay failed (see $dir.replay.log)" >&2
         continue
       fi
-      # One tab-separated line per run from the replay's summary lines.
-      awk -v f="$name" '
-        /^frames/ { match($0, /within 10\/20\/50 m [0-9.]+ \/ [0-9.]+/); s = substr($0, RSTART, RLENGTH); sub(/.* \/ /, "", s); w20 = s }
-        /^error/ { match($0, /median [0-9.]+/); md = substr($0, RSTART + 7, RLENGTH - 7)
-                   match($0, /max [0-9.]+/); mx = substr($0, RSTART + 4, RLENGTH - 4)
-                   match($0, /holds [0-9.]+/); c1 = substr($0, RSTART + 6, RLENGTH - 6)
-                   match($0, /\(1x\), [0-9.]+/); c2 = substr($0, RSTART + 6, RLENGTH - 6) }
-        /^satellite matching/ { match($0, /[0-9]+ fixes/); fx = substr($0, RSTART, RLENGTH) + 0
-                   match($0, /[0-9]+ voted/); vt = substr($0, RSTART, RLENGTH) + 0
-                   match($0, /false fixes \(>30 m\) [0-9]+/); s = substr($0, RSTART, RLENGTH); sub(/.* /, "", s); fl = s + 0 }
-        /^re-localization searches/ { if (match($0, /max [0-9.]+ s/)) ra = substr($0, RSTART + 4, RLENGTH - 6) + 0 }
-        /realtime factor/ { if (match($0, /factor [0-9.]+x/)) rtf = substr($0, RSTART + 7, RLENGTH - 8) + 0 }
-        END { printf "%s\t%s\t%s\t%s\t%s\t%s\t%d\t%d\t%d\t%s\t%s\n", f, w20, md, mx, c1, c2, fx - vt, vt, fl, ra + 0, rtf + 0 }
-      ' "$dir.replay.log" >> "$RUNS"
+      run_line "$name" "$dir.replay.log" >> "$RUNS"
       flown=$((flown + 1))
       echo "$set $name-$seed: $(tail -1 "$OUT/$set/rows.md")"
     done
