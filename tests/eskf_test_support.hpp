@@ -202,6 +202,11 @@ struct RunOptions {
   // With sat_camera_height_m: each fix's frame was placed with the filter's roll/pitch (as the
   // pipeline does), so the filter's tilt error moves it too, and the fix says so.
   bool sat_tilt_from_filter = false;
+  // > 0: VO's frames come from that tilted camera at this height too, so in a turn VO sees the
+  // change of the tilt's shift (a straight leg's cancels); vo_lever_told: and the filter is told the
+  // lever (mark_frame, fuse_vo), as the pipeline does.
+  double vo_camera_height_m = 0.0;
+  bool vo_lever_told = true;
   // > 0: the autopilot's roll and pitch carry a slow error (reported minus true), a Gauss-Markov
   // process of this sigma and ahrs_tilt_tau_s per axis, started in its stationary distribution.
   double ahrs_tilt_sigma_rad = 0.0;
@@ -338,6 +343,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
     Eigen::Matrix2d r;
     double t0_s = 0.0;  // VO only
     double heading_offset_rad = 0.0;  // VO only: the heading bias it was rotated with
+    double lever_m = 0.0;             // VO only: the camera's height told at t1
   };
   std::deque<Pending> sats, vos;
   auto deliver_sat = [&](const Pending& s) {
@@ -356,7 +362,13 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   double next_frame = t0.t_s + frame_dt, next_sat = t0.t_s + o.sat_every_s, next_eval = t0.t_s + o.eval_every_s + o.eval_offset_s;
   double next_heading = t0.t_s + o.heading_every_s;
   double last_frame = t0.t_s;
-  filter.mark_frame(t0.t_s);
+  const double vo_lever_m = o.vo_lever_told ? o.vo_camera_height_m : 0.0;
+  // What the tilted camera sees, (b_y, -b_x) x height off nadir in body (forward, right), on (north, east).
+  auto tilt_shift = [&o](double height_m, const Eigen::Quaterniond& q) {
+    const Eigen::Vector2d off_body(o.camera_tilt_rad.y(), -o.camera_tilt_rad.x());
+    return Eigen::Vector2d(height_m * Eigen::Rotation2Dd(geo::euler_from_quat(q).yaw).toRotationMatrix() * off_body);
+  };
+  filter.mark_frame(t0.t_s, vo_lever_m);
   for (size_t k = 0; k < imu.size(); ++k) {
     const double t = imu[k].t_s;
     filter.on_imu(t, imu[k].gyro_radps, imu[k].accel_mps2);
@@ -365,7 +377,8 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       sats.pop_front();
     }
     while (!vos.empty() && vos.front().arrive_s <= t) {
-      filter.fuse_vo(vos.front().t0_s, vos.front().t_s, vos.front().z, vos.front().r, vos.front().heading_offset_rad);
+      filter.fuse_vo(vos.front().t0_s, vos.front().t_s, vos.front().z, vos.front().r, vos.front().heading_offset_rad,
+                     vos.front().lever_m);
       vos.pop_front();
     }
     if (t + 1e-9 >= next_eval) {
@@ -425,16 +438,18 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
         const double used = o.vo_corrected_by_filter ? filter.ahrs_yaw_bias_rad() : 0.0, a = b_yaw - used;
         Eigen::Matrix2d rot;
         rot << std::cos(a), -std::sin(a), std::sin(a), std::cos(a);
-        const Eigen::Vector2d d = o.vo_scale * rot * (tr.p_ned_m - f.at(last_frame).p_ned_m).head<2>() +
-                                  o.vo_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
+        Eigen::Vector2d seen = (tr.p_ned_m - f.at(last_frame).p_ned_m).head<2>();
+        if (o.vo_camera_height_m > 0.0)
+          seen += tilt_shift(o.vo_camera_height_m, tr.q) - tilt_shift(o.vo_camera_height_m, f.at(last_frame).q);
+        const Eigen::Vector2d d = o.vo_scale * rot * seen + o.vo_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
         const Eigen::Matrix2d r = o.vo_sigma_m * o.vo_sigma_m * Eigen::Matrix2d::Identity();
         if (o.vo_delay_s > 0.0) {
-          vos.push_back({tf + o.vo_delay_s, tf, d, r, last_frame, used});
+          vos.push_back({tf + o.vo_delay_s, tf, d, r, last_frame, used, vo_lever_m});
         } else {
-          filter.fuse_vo(last_frame, tf, d, r, used);
+          filter.fuse_vo(last_frame, tf, d, r, used, vo_lever_m);
         }
       }
-      filter.mark_frame(tf);
+      filter.mark_frame(tf, vo_lever_m);
       if (o.heading_every_s > 0.0 && tf + 1e-9 >= next_heading) {
         next_heading += o.heading_every_s;
         filter.fuse_heading(tf, geo::euler_from_quat(tr.q).yaw + o.heading_sigma_rad * nd(rng), o.heading_sigma_rad);
@@ -447,10 +462,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
           s.arrive_s = tf + o.sat_delay_s;
           s.z = (tr.p_ned_m + shift).head<2>() + o.sat_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
           if (o.sat_camera_height_m > 0.0) {
-            // The tilted camera sees the ground (b_y, -b_x) x height off nadir, in body (forward, right).
-            const double yaw = geo::euler_from_quat(tr.q).yaw;
-            const Eigen::Vector2d off_body(o.camera_tilt_rad.y(), -o.camera_tilt_rad.x());
-            s.z += o.sat_camera_height_m * Eigen::Rotation2Dd(yaw).toRotationMatrix() * off_body;
+            s.z += tilt_shift(o.sat_camera_height_m, tr.q);
             if (o.sat_tilt_from_filter) {
               // Placed with the filter's attitude Exp(-dtheta) R_true: the camera truly looks along
               // e_z + dtheta x e_z of where the frame was placed (the filter is at the frame's epoch).
@@ -474,7 +486,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   }
   // Whatever is still in flight arrives after the last IMU sample (late, through the history).
   for (const Pending& s : sats) deliver_sat(s);
-  for (const Pending& v : vos) filter.fuse_vo(v.t0_s, v.t_s, v.z, v.r, v.heading_offset_rad);
+  for (const Pending& v : vos) filter.fuse_vo(v.t0_s, v.t_s, v.z, v.r, v.heading_offset_rad, v.lever_m);
   return res;
 }
 

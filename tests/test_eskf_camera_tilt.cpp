@@ -21,8 +21,10 @@ struct TiltRun {
 };
 
 // A 120 s flight with a 90 and a 180 deg turn in wind: VO every frame, a satellite fix every 3 s
-// (3 m per axis) from a camera 800 m above the ground tilted by tilt_true.
-TiltRun fly(uint64_t seed, const Eigen::Vector2d& tilt_true, const EskfConfig& config = matched_config()) {
+// (3 m per axis), both from a camera 800 m above the ground tilted by tilt_true (vo_lever_told: the
+// filter is told VO's lever, as the pipeline does; else its VO model is blind to the tilt).
+TiltRun fly(uint64_t seed, const Eigen::Vector2d& tilt_true, const EskfConfig& config = matched_config(),
+            bool vo_lever_told = true) {
   static const Flight f = generate(mixed(120.0));
   FilterRun fr(f, seed, config);
   RunOptions o;
@@ -33,6 +35,8 @@ TiltRun fly(uint64_t seed, const Eigen::Vector2d& tilt_true, const EskfConfig& c
   o.sat_geodetic = true;
   o.sat_camera_height_m = kHeightM;
   o.camera_tilt_rad = tilt_true;
+  o.vo_camera_height_m = kHeightM;
+  o.vo_lever_told = vo_lever_told;
   o.eval_every_s = 2.0;
   TiltRun out;
   out.r = fr(o);
@@ -65,6 +69,29 @@ TEST(EskfCameraTilt, AOneDegreeMountErrorIsLearnedFromFixesAtOtherHeadings) {
   }
   // ...and the aircraft's position is better than with a mount believed exact, whose fixes lean 16 m
   EXPECT_LT(rms_error_after(learned.r, 60.0), 0.6 * rms_error_after(fixed.r, 60.0));
+}
+
+TEST(EskfCameraTilt, VoThroughATurnSeesTheTiltsShiftTurnWithIt) {
+  // GIVEN the same tilt (16 m of shift at 800 m): through the 90 and 180 deg turns what the camera sees
+  // swings round the aircraft, and VO's chain carries that swing (up to 33 m in the 180 deg turn)
+  const Eigen::Vector2d truth(-0.6 * kDeg, 1.0 * kDeg);
+  constexpr int kRuns = 6;
+  int better = 0;
+  double rms_told = 0.0, rms_blind = 0.0;
+  for (int run = 0; run < kRuns; ++run) {
+    const TiltRun told = fly(300 + run, truth);
+    const TiltRun blind = fly(300 + run, truth, matched_config(), false);
+    const double a = rms_error_after(told.r, 20.0), b = rms_error_after(blind.r, 20.0);
+    rms_told += a / kRuns;
+    rms_blind += b / kRuns;
+    better += a < b;
+  }
+  std::printf("[camera tilt] VO through turns, position RMS after 20 s over %d runs: %.1f m with the tilt in VO's "
+              "model, %.1f m without; better in %d/%d\n",
+              kRuns, rms_told, rms_blind, better, kRuns);
+  // THEN with the tilt in VO's model the position is better on average and in most runs
+  EXPECT_LT(rms_told, 0.8 * rms_blind);
+  EXPECT_GE(better, kRuns - 1);
 }
 
 TEST(EskfCameraTilt, NeesOfTheTiltIsInsideItsBand) {

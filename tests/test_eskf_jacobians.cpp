@@ -362,6 +362,54 @@ TEST(EskfJacobian, VoDisplacementModelIncludingTheClone) {
       vo_displacement_model(NominalState{}, none, 0, Eigen::Vector2d::Zero(), Eigen::Matrix2d::Identity(), 0, 0).ok);
 }
 
+TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
+  // The clone's frame was 0.3 rad of turn ago and 12 m lower; h adds (G1 - G0) b to the displacement
+  // the frames see, with the turn held fixed (a yaw error is common to both frames).
+  std::mt19937_64 rng(29);
+  std::normal_distribution<double> tilt(0.0, 0.01);
+  for (double lever : {300.0, 800.0}) {
+    NominalState x = sample_state(rng);
+    x.b_cam_tilt_rad = Eigen::Vector2d(tilt(rng), tilt(rng));
+    Clones clones{};
+    clones[1].active = true;
+    clones[1].t_s = 1.0;
+    clones[1].p_ne_m = Eigen::Vector2d(-20.0, 15.0);
+    clones[1].camera_lever_m = lever - 12.0;
+    const VoCameraTilt told{lever, 0.3};
+    const double tau = 0.004, used = -0.01;
+    const Linearized<2> lin = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0), Eigen::Matrix2d::Identity(),
+                                                    tau, used, told);
+    ASSERT_TRUE(lin.ok);
+    expect_jacobian<2>(
+        x, clones, lin.h,
+        [tau, used, told](const NominalState& s, const Clones& c) { return vo_displacement_h(s, c, 1, tau, used, told); },
+        1e-6, "vo with camera tilt");
+    EXPECT_GT((lin.h.block<2, 2>(0, err::kCt.offset).norm()), 0.1 * lever);
+    // Without a lever at t1, or a clone made without one, the tilt is not in the model.
+    const Linearized<2> blind = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0),
+                                                      Eigen::Matrix2d::Identity(), tau, used, {0.0, 0.3});
+    EXPECT_TRUE((blind.h.block<2, 2>(0, err::kCt.offset).isZero()));
+    clones[1].camera_lever_m = 0.0;
+    const Linearized<2> no_clone_lever = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0),
+                                                               Eigen::Matrix2d::Identity(), tau, used, told);
+    EXPECT_TRUE((no_clone_lever.h.block<2, 2>(0, err::kCt.offset).isZero()));
+  }
+  // The hand case: a camera pitched up 1 deg at 500 m sees 8.73 m ahead. From flying north to flying
+  // east (a 90 deg turn) what it sees moves from 8.73 m north to 8.73 m east of the aircraft, so VO
+  // sees the aircraft move 8.73 m east and 8.73 m south more than it did.
+  NominalState east;
+  east.q_body_to_ned = geo::quat_from_euler({0.0, 0.0, std::numbers::pi / 2});
+  east.b_cam_tilt_rad = Eigen::Vector2d(0.0, 1.0 * std::numbers::pi / 180.0);
+  Clones c{};
+  c[0].active = true;
+  c[0].camera_lever_m = 500.0;
+  const Eigen::Vector2d seen = vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, std::numbers::pi / 2});
+  EXPECT_NEAR(seen.x(), -8.727, 0.001);
+  EXPECT_NEAR(seen.y(), 8.727, 0.001);
+  // In a straight line (no turn, same height) the shift cancels.
+  EXPECT_NEAR(vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, 0.0}).norm(), 0.0, 1e-9);
+}
+
 TEST(EskfJacobian, CloneCreation) {
   std::mt19937_64 rng(19);
   const NominalState x = sample_state(rng);

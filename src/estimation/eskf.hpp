@@ -190,13 +190,16 @@ class Eskf {
   // VO: ground-plane displacement p_ne(t1) - p_ne(t0), rotated into NED with the AHRS yaw minus
   // heading_offset_rad (the heading bias the caller corrected; the model is eskf_measurements.hpp's).
   // t0 should be a time given to mark_frame (or fuse_vo creates the clone while t0 is in the history).
+  // camera_lever1_m: the camera's height above the ground at t1; with the clone's, the camera tilt's
+  // shift between the two frames enters the model (0: left out).
   FusionOutcome fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m, const Eigen::Matrix2d& cov_ne_m2,
-                        double heading_offset_rad = 0.0);
+                        double heading_offset_rad = 0.0, double camera_lever1_m = 0.0);
   FusionOutcome fuse_hint(double t_s, const geo::LatLon& position, double sigma_h_m);
   // The true heading (yaw, rad) at a keyframe time, measured by the satellite matcher.
   FusionOutcome fuse_heading(double t_s, double yaw_rad, double sigma_rad);
-  // Clones the position at a camera-frame time (start of a later VO interval).
-  FusionOutcome mark_frame(double t_s);
+  // Clones the position at a camera-frame time (start of a later VO interval), and the camera
+  // tilt's shift Jacobian there when camera_lever_m (the camera's height above the ground) is given.
+  FusionOutcome mark_frame(double t_s, double camera_lever_m = 0.0);
   void set_matching_throttled(bool throttled);
 
   // --- outputs (filter thread) ---

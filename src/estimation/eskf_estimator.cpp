@@ -16,6 +16,8 @@ void EskfEstimator::on_altitude(const AltitudeInput& alt) { filter_.fuse_altitud
 
 void EskfEstimator::on_camera_frame(double t_s) { filter_.mark_frame(t_s); }
 
+void EskfEstimator::on_camera_frame(double t_s, double camera_height_m) { filter_.mark_frame(t_s, camera_height_m); }
+
 NavEstimate EskfEstimator::estimate_at(double t_s) const {
   const eskf::GpsOutputSnapshot g = gps_output(t_s);
   NavEstimate e;
@@ -29,7 +31,7 @@ NavEstimate EskfEstimator::estimate_at(double t_s) const {
 }
 
 eskf::FusionOutcome EskfEstimator::on_vo(const VoDisplacement& vo) {
-  return filter_.fuse_vo(vo.t0_s, vo.t1_s, vo.d_ne_m, vo.cov_ne_m2, vo.heading_offset_rad);
+  return filter_.fuse_vo(vo.t0_s, vo.t1_s, vo.d_ne_m, vo.cov_ne_m2, vo.heading_offset_rad, vo.camera_height_m);
 }
 
 eskf::FusionOutcome EskfEstimator::on_sat_fix(const SatFix& fix) {

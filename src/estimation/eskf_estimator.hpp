@@ -23,6 +23,9 @@ struct VoDisplacement {
   Eigen::Vector2d d_ne_m = Eigen::Vector2d::Zero();
   Eigen::Matrix2d cov_ne_m2 = Eigen::Matrix2d::Identity();
   double heading_offset_rad = 0.0;
+  // The camera's height above the ground at t1 (with on_camera_frame's at t0, the lever of the camera
+  // tilt's shift in a turn); 0: unknown, the tilt term is left out.
+  double camera_height_m = 0.0;
 };
 
 // A satellite-match position measured at frame time t_s (may arrive up to history_s late).
@@ -61,6 +64,9 @@ class EskfEstimator final : public Estimator {
   void on_altitude(const AltitudeInput& alt) override;
   // Clones the position at the frame time, the start of the next VO interval.
   void on_camera_frame(double t_s) override;
+  // ...with the camera's height above the ground then (the start of a VO interval whose camera-tilt
+  // shift the filter models).
+  void on_camera_frame(double t_s, double camera_height_m);
   // Thread-safe (reads the output predictor). horiz_sigma_m carries horiz_accuracy_m.
   NavEstimate estimate_at(double t_s) const override;
 

@@ -108,7 +108,7 @@ struct MeasurementRecord {
   Eigen::Vector3d z = Eigen::Vector3d::Zero();      // rpy rad | alt m | lat, lon deg | VO d_ne m, heading offset rad | yaw rad
   Eigen::Matrix2d r = Eigen::Matrix2d::Zero();      // 2x2 covariance (NE models), m^2 | (0,0): yaw variance, rad^2
   double t0_s = 0.0;                                // VO interval start
-  double lever_m = 0.0;                             // satellite fix: the camera's height above the ground
+  double lever_m = 0.0;                             // satellite fix, clone, VO end: the camera's height above the ground
   bool tilt_from_filter = false;                    // satellite fix: placed with the filter's roll/pitch
 };
 

@@ -233,11 +233,11 @@ FusionOutcome Eskf::fuse_position_ne(double t_s, const Eigen::Vector2d& p_ne_m, 
 }
 
 FusionOutcome Eskf::fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m,
-                            const Eigen::Matrix2d& cov_ne_m2, double heading_offset_rad) {
+                            const Eigen::Matrix2d& cov_ne_m2, double heading_offset_rad, double camera_lever1_m) {
   Eigen::Matrix2d r_ne = cov_ne_m2;
   if (!std::isfinite(t0_s) || !std::isfinite(t1_s) || !(t1_s > t0_s) || !d_ne_m.allFinite() ||
       !std::isfinite(heading_offset_rad) || std::abs(heading_offset_rad) > 1.0 ||
-      !sanitize_cov2(r_ne, config_.vo.min_sigma_m)) {
+      !(camera_lever1_m >= 0.0 && camera_lever1_m < 1e5) || !sanitize_cov2(r_ne, config_.vo.min_sigma_m)) {
     ++counters_.inputs_dropped;
     return FusionOutcome::kRejectedInvalid;
   }
@@ -261,6 +261,7 @@ FusionOutcome Eskf::fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_n
   r.t0_s = t0_s;
   r.z << d_ne_m, heading_offset_rad;
   r.r = r_ne;
+  r.lever_m = camera_lever1_m;
   return submit(r);
 }
 
@@ -293,14 +294,15 @@ FusionOutcome Eskf::fuse_heading(double t_s, double yaw_rad, double sigma_rad) {
   return submit(r);
 }
 
-FusionOutcome Eskf::mark_frame(double t_s) {
-  if (!std::isfinite(t_s)) {
+FusionOutcome Eskf::mark_frame(double t_s, double camera_lever_m) {
+  if (!std::isfinite(t_s) || !(camera_lever_m >= 0.0 && camera_lever_m < 1e5)) {
     ++counters_.inputs_dropped;
     return FusionOutcome::kRejectedInvalid;
   }
   MeasurementRecord r;
   r.kind = RecordKind::kClone;
   r.t_s = t_s;
+  r.lever_m = camera_lever_m;
   return submit(r);
 }
 

@@ -83,12 +83,21 @@ Eigen::Matrix2d rot_ne(double a) {
 // NED for the filter's attitude error.
 const Eigen::Matrix2d kNadirShift{{0.0, 1.0}, {-1.0, 0.0}};
 
+// d Rz / d yaw = Rz rot90.
+const Eigen::Matrix2d kRot90{{0.0, -1.0}, {1.0, 0.0}};
+
+// The VO tilt term's G1 - G0 at the current yaw (zero when either end has no lever).
+Eigen::Matrix2d vo_tilt_jacobian(double yaw_rad, const CloneSlot& clone, const VoCameraTilt& tilt) {
+  if (!(tilt.lever1_m > 0.0) || !(clone.camera_lever_m > 0.0)) return Eigen::Matrix2d::Zero();
+  return camera_tilt_jacobian(yaw_rad, tilt.lever1_m) - camera_tilt_jacobian(yaw_rad - tilt.turn_rad, clone.camera_lever_m);
+}
+
+}  // namespace
+
 // d s / d b (camera_tilt_shift_ne): L Rz(yaw) kNadirShift.
 Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
   return camera_lever_m * rot_ne(yaw_rad) * kNadirShift;
 }
-
-}  // namespace
 
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m) {
   return camera_tilt_jacobian(heading_h(x), camera_lever_m) * x.b_cam_tilt_rad;
@@ -109,8 +118,7 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
     out.h.block<2, 2>(0, err::kCt.offset) = hb;
     // The shift turns with the yaw: d s / d dtheta = (d Rz / d yaw) M b L  (d yaw / d dtheta), the
     // latter the heading model's row.
-    const Eigen::Matrix2d rot90{{0.0, -1.0}, {1.0, 0.0}};  // d Rz / d yaw = Rz rot90
-    out.h.block<2, 3>(0, err::kTheta.offset) = (rot90 * shift) * euler_to_global_rotation(e).inverse().row(2);
+    out.h.block<2, 3>(0, err::kTheta.offset) = (kRot90 * shift) * euler_to_global_rotation(e).inverse().row(2);
     if (pointing.tilt_from_filter) out.h.block<2, 2>(0, err::kTheta.offset) += lever * kNadirShift;
   }
   out.r = r_ne_m2;
@@ -119,26 +127,37 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
 }
 
 Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s,
-                           double heading_offset_used_rad) {
+                           double heading_offset_used_rad, const VoCameraTilt& tilt) {
   const double a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
-  return x.k_vo * rot_ne(a) * (position_ne_h(x, tau1_s) - clones[slot].p_ne_m);
+  const Vector2d seen = position_ne_h(x, tau1_s) - clones[slot].p_ne_m +
+                        vo_tilt_jacobian(heading_h(x), clones[slot], tilt) * x.b_cam_tilt_rad;
+  return x.k_vo * rot_ne(a) * seen;
 }
 
 Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones, int slot, const Vector2d& z_ne_m,
-                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s, double heading_offset_used_rad) {
+                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s, double heading_offset_used_rad,
+                                    const VoCameraTilt& tilt) {
   Linearized<2> out;
   if (slot < 0 || slot >= kMaxClones || !clones[slot].active) return out;
-  out.y = z_ne_m - vo_displacement_h(x, clones, slot, tau1_s, heading_offset_used_rad);
+  out.y = z_ne_m - vo_displacement_h(x, clones, slot, tau1_s, heading_offset_used_rad, tilt);
   const double k = x.k_vo, a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
   const Eigen::Matrix2d r = rot_ne(a);
   Eigen::Matrix2d dr;  // d Rz / da
   dr << -std::sin(a), -std::cos(a), std::cos(a), -std::sin(a);
-  const Vector2d d = position_ne_h(x, tau1_s) - clones[slot].p_ne_m;
+  const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+  const Eigen::Matrix2d g = vo_tilt_jacobian(e.yaw, clones[slot], tilt);
+  const Vector2d d = position_ne_h(x, tau1_s) - clones[slot].p_ne_m + g * x.b_cam_tilt_rad;
   out.h.block<2, 2>(0, err::kP.offset) = k * r;
   out.h.block<2, 2>(0, err::kV.offset) = k * tau1_s * r;
   out.h.block<2, 2>(0, clone_slice(slot).offset) = -k * r;
   out.h.block<2, 1>(0, err::kBy.offset) = k * dr * d;
   out.h.block<2, 1>(0, err::kK.offset) = r * d;
+  if (!g.isZero()) {
+    out.h.block<2, 2>(0, err::kCt.offset) = k * r * g;
+    // Both G turn with the yaw: d (G b) / d yaw = rot90 G b (Rz' = rot90 Rz, and rot90 commutes with Rz).
+    out.h.block<2, 3>(0, err::kTheta.offset) =
+        k * r * (kRot90 * g * x.b_cam_tilt_rad) * euler_to_global_rotation(e).inverse().row(2);
+  }
   out.r = r_ne_m2;
   out.ok = true;
   return out;

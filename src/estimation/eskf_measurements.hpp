@@ -71,6 +71,8 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
 //   H_b = L Rz(yaw) [0 1; -1 0]. Its direction turns with the heading while a map offset does not:
 // fixes at different headings separate the two.
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m);
+// d s / d b = L Rz(yaw) [0 1; -1 0], at the heading and lever of one frame.
+Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m);
 
 // --- Visual odometry: ground-plane displacement over [t0, t1] ---
 // VO measures the displacement in the camera's heading frame, scaled by k (its focal and height
@@ -80,10 +82,26 @@ Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m);
 //   h = k Rz(a) D,  D = (p_ne + tau1 v_ne) - clone_k,  clone_k the clone of p_ne(t0).
 // H: dp -> k Rz, dv -> k tau1 Rz, clone_k -> -k Rz, db_yaw -> k Rz' D, dk -> Rz D. So a fix at each end
 // of a VO chain observes the heading bias (cross-track) and the scale (along-track).
+// The camera tilt b (body axes) shifts what each frame sees by G b, G = camera_tilt_jacobian at that
+// frame's heading and height (the fix model's shift). A shift both frames share cancels; in a turn it
+// does not: D is seen as D + (G1 - G0) b. At 800 m a 1 deg tilt moves the seen ground by 14 m, so a
+// 90 deg turn adds 20 m to the VO chain through it. The filter's yaw error is common to both frames
+// (the clone is a frame old), so G0 is taken at the current yaw less the turn since the clone:
+//   G1 = L1 Rz(yaw) M,  G0 = L0 Rz(yaw - turn) M,  M = [0 1; -1 0],
+//   h = k Rz(a) (D + (G1 - G0) b),  H_b = k Rz(a) (G1 - G0),
+//   H_theta += k Rz(a) (L1 Rz(yaw) - L0 Rz(yaw - turn)) rot90 M b (d yaw / d dtheta)  (second order: turn x b).
+// (A yaw error at t1 alone would move all of G1 b, 16 m per rad at 1 deg and 800 m, and drag the
+// heading with every VO update.) L0 is the clone's (CloneSlot), turn the nominal yaw change since it;
+// without a lever at both ends the term is left out.
+struct VoCameraTilt {
+  double lever1_m = 0.0;  // the camera's height above the ground at t1 (0: no tilt term)
+  double turn_rad = 0.0;  // yaw(t1) - yaw(t0), held fixed in the linearization
+};
 Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s,
-                           double heading_offset_used_rad);
+                           double heading_offset_used_rad, const VoCameraTilt& tilt = {});
 Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones, int slot, const Vector2d& z_ne_m,
-                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s, double heading_offset_used_rad);
+                                    const Eigen::Matrix2d& r_ne_m2, double tau1_s, double heading_offset_used_rad,
+                                    const VoCameraTilt& tilt = {});
 
 // --- Clone creation: c = p_ne + tau v_ne, as a linear function of the error state ---
 Eigen::Matrix<double, kCloneDim, kAugSize> clone_jacobian(double tau_s);
