@@ -4,8 +4,6 @@
 
 #include <Eigen/Cholesky>
 
-#include "geo/attitude.hpp"
-
 namespace orthonav::estimation::eskf {
 
 template <int M>
@@ -49,16 +47,16 @@ template UpdateResult<3> kalman_update<3>(AugCov&, const Eigen::Matrix<double, 3
                                           const Eigen::Matrix<double, 3, kAugSize>&, const Eigen::Matrix<double, 3, 3>&,
                                           double);
 
-void shift_clone_yaws(Clones& clones, double dyaw_rad) {
+void shift_clone_attitudes(Clones& clones, const Eigen::Quaterniond& dq) {
   for (CloneSlot& c : clones) {
-    if (c.active) c.yaw_rad = geo::wrap_pi(c.yaw_rad + dyaw_rad);
+    if (c.active) c.q_body_to_ned = (dq * c.q_body_to_ned).normalized();
   }
 }
 
 void inject_correction(NominalState& x, Clones& clones, AugCov& p, const AugVector& dx) {
-  const double yaw_before = geo::euler_from_quat(x.q_body_to_ned).yaw;
+  const Eigen::Quaterniond q_before = x.q_body_to_ned;
   x = inject(x, dx.head<err::kSize>());
-  shift_clone_yaws(clones, geo::wrap_pi(geo::euler_from_quat(x.q_body_to_ned).yaw - yaw_before));
+  shift_clone_attitudes(clones, x.q_body_to_ned * q_before.conjugate());
   for (int k = 0; k < kMaxClones; ++k) {
     if (clones[k].active) clones[k].p_ne_m += dx.segment<kCloneDim>(clone_slice(k).offset);
   }
