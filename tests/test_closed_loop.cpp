@@ -193,6 +193,15 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
               tilt_roll, tilt_pitch, tilt_sigma);
   EXPECT_LT(std::hypot(tilt_roll, tilt_pitch), 3.0 * std::max(tilt_sigma, 0.05));
   EXPECT_LT(tilt_sigma, 0.5);  // below its 0.5 deg prior: the turns observed it
+  // The autopilot's slow roll/pitch error as the filter sees it (no truth for SITL's EKF: reported, and
+  // its sigma never above the 0.3 deg stationary prior).
+  ASSERT_TRUE(nav.contains("ahrs_tilt_deg") && nav["ahrs_tilt_deg"].size() == 2);
+  const double ahrs_sigma = nav["ahrs_tilt_sigma_deg"][0].get<double>();
+  std::printf("[closed loop demo] autopilot slow roll/pitch error: roll %+.2f pitch %+.2f deg (sigma %.2f)\n",
+              nav["ahrs_tilt_deg"][0].get<double>(), nav["ahrs_tilt_deg"][1].get<double>(), ahrs_sigma);
+  EXPECT_TRUE(std::isfinite(nav["ahrs_tilt_deg"][0].get<double>()) && std::isfinite(nav["ahrs_tilt_deg"][1].get<double>()));
+  EXPECT_GT(ahrs_sigma, 0.0);
+  EXPECT_LE(ahrs_sigma, 0.3 + 1e-6);
   // The lifecycle through the flight, as a table: the 6 s outage is the autopilot lost, then back.
   bool lost = false, back = false;
   std::printf("[closed loop demo] lifecycle:\n| t (s) | from | to | reason |\n|---|---|---|---|\n");

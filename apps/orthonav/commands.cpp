@@ -69,6 +69,10 @@ void print_report(const replay::ReplayReport& report) {
     std::snprintf(tilt, sizeof tilt, "camera tilt off its mount (filter, at the end): roll %+.2f +- %.2f deg, pitch %+.2f +- %.2f deg\n",
                   v.camera_tilt_roll_deg, v.camera_tilt_roll_sigma_deg, v.camera_tilt_pitch_deg, v.camera_tilt_pitch_sigma_deg);
     std::cout << tilt;
+    std::snprintf(tilt, sizeof tilt,
+                  "autopilot slow roll/pitch error (filter, at the end): roll %+.2f +- %.2f deg, pitch %+.2f +- %.2f deg\n",
+                  v.ahrs_tilt_roll_deg, v.ahrs_tilt_roll_sigma_deg, v.ahrs_tilt_pitch_deg, v.ahrs_tilt_pitch_sigma_deg);
+    std::cout << tilt;
   }
   if (report.fixes) {
     const auto& f = *report.fixes;

@@ -199,6 +199,8 @@ class NavPipeline final : public Navigator {
   double vo_scale_sigma() const { return filter_.filter().vo_scale_sigma(); }
   Eigen::Vector2d camera_tilt_rad() const { return filter_.filter().camera_tilt_rad(); }
   Eigen::Vector2d camera_tilt_sigma_rad() const { return filter_.filter().camera_tilt_sigma_rad(); }
+  Eigen::Vector2d ahrs_tilt_rad() const { return filter_.filter().ahrs_tilt_rad(); }
+  Eigen::Vector2d ahrs_tilt_sigma_rad() const { return filter_.filter().ahrs_tilt_sigma_rad(); }
   const estimation::EskfEstimator& filter() const { return filter_; }
   // Matches submitted or running (async) / waiting for delivery (in line).
   std::size_t matches_in_flight() const;

@@ -319,6 +319,10 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
     report.vo = VoSummary{st.frames,         st.vo_valid,         st.vo_reacquired, st.vo_lost,
                           st.vo_fused,       st.tilt_from_filter, st.tilt_from_autopilot,
                           tilt.x(),          tilt.y(),            tilt_sigma.x(),   tilt_sigma.y()};
+    const Eigen::Vector2d ahrs = nav->ahrs_tilt_rad() * (180.0 / std::numbers::pi);
+    const Eigen::Vector2d ahrs_sigma = nav->ahrs_tilt_sigma_rad() * (180.0 / std::numbers::pi);
+    report.vo->ahrs_tilt_roll_deg = ahrs.x(), report.vo->ahrs_tilt_pitch_deg = ahrs.y();
+    report.vo->ahrs_tilt_roll_sigma_deg = ahrs_sigma.x(), report.vo->ahrs_tilt_pitch_sigma_deg = ahrs_sigma.y();
   }
 
   // Truth is read only now, after the estimator is done with the flight.

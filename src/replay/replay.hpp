@@ -76,6 +76,9 @@ struct VoSummary {
   // The filter's camera tilt off the configured mount at the end (about body x, y) and its 1-sigma, deg.
   double camera_tilt_roll_deg = 0.0, camera_tilt_pitch_deg = 0.0;
   double camera_tilt_roll_sigma_deg = 0.0, camera_tilt_pitch_sigma_deg = 0.0;
+  // The filter's estimate of the autopilot's slow roll/pitch error (reported minus true) at the end, deg.
+  double ahrs_tilt_roll_deg = 0.0, ahrs_tilt_pitch_deg = 0.0;
+  double ahrs_tilt_roll_sigma_deg = 0.0, ahrs_tilt_pitch_sigma_deg = 0.0;
 };
 
 struct ReplayReport {
