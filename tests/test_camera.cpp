@@ -303,6 +303,25 @@ TEST(CameraSources, RenderedFromTheSimulatorPoseOnlyWhileThePoseIsFresh) {
   EXPECT_GT(cv::mean(cv::abs(changed - plain))[0], cv::mean(cv::abs(frame_of("") - plain))[0] + 1.0);
   EXPECT_THROW(make_frame_source("render:x.tif,change=5", o), std::invalid_argument);
   EXPECT_THROW(make_frame_source("render:x.tif,misreg=-1", o), std::invalid_argument);
+  // The camera mounted 2 deg off the IMU looks 400 tan 2 deg = 14.0 m away from where it did: the
+  // centre of the mounted frame is found that far off in the plain one (nose up: ahead; rolled: aside).
+  auto seen_shift_m = [&](const std::string& mount) {
+    const cv::Mat mounted = frame_of(mount);
+    const cv::Rect centre(plain.cols / 2 - 200, plain.rows / 2 - 150, 400, 300);
+    cv::Mat score;
+    cv::matchTemplate(plain, mounted(centre), score, cv::TM_CCOEFF_NORMED);
+    cv::Point best;
+    cv::minMaxLoc(score, nullptr, nullptr, nullptr, &best);
+    return std::hypot(best.x - centre.x, best.y - centre.y) * gsd_m;
+  };
+  const double pitched = seen_shift_m(",mount=0/2/0"), rolled = seen_shift_m(",mount=2/0/0");
+  std::printf("[camera] render mount=0/2/0: the centre seen %.1f m away; mount=2/0/0: %.1f m\n", pitched, rolled);
+  EXPECT_NEAR(pitched, 13.97, 1.5);
+  EXPECT_NEAR(rolled, 13.97, 1.5);
+  EXPECT_THROW(make_frame_source("render:x.tif,mount=6/0/0", o), std::invalid_argument);
+  EXPECT_THROW(make_frame_source("render:x.tif,mount=1/2", o), std::invalid_argument);
+  EXPECT_THROW(make_frame_source("render:x.tif,mount=1/2/3/4", o), std::invalid_argument);
+  EXPECT_THROW(make_frame_source("render:x.tif,mount=1/a/3", o), std::invalid_argument);
 }
 
 // A camera that stays open but delivers nothing (a stalled driver) is closed and opened again.

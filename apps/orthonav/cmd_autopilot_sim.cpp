@@ -75,6 +75,10 @@ void add_autopilot_sim(CLI::App& app, Action& action) {
   cmd->add_option("--blank", *blanks, "camera sees cloud START:END seconds (repeatable; NAMED_VALUE_FLOAT sim_cloud)");
   cmd->add_option("--outage", *outages, "the autopilot sends nothing START:END seconds (repeatable)");
   cmd->add_option("--gps-jam-at", cfg->gps_jam_at_s, "its own GPS has a 3D fix until then (0: never)")->default_val(5.0);
+  cmd->add_option("--ahrs-slow-tilt-deg", cfg->ahrs_slow_tilt_deg,
+                  "ATTITUDE's slow roll/pitch error, sigma per axis (Gauss-Markov, tau 30 s; an AHRS without GPS)")
+      ->default_val(0.0)
+      ->check(CLI::Range(0.0, 3.0));
   cmd->add_option("--hint-at", *hints, "send an operator hint T[:OFFSET_M] (MAV_CMD_USER_1, repeatable)");
   cmd->add_flag("--navigate-on-gps-input", cfg->navigate_on_gps_input,
                 "guidance flies the route on the position GPS_INPUT gives, as a real autopilot would");

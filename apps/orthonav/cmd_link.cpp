@@ -250,7 +250,7 @@ std::shared_ptr<RunOptions> add_run_options(CLI::App* cmd) {
       ->default_val(10.0)->check(CLI::Range(1.0, 5000.0));
   cmd->add_option("--camera", o->cfg.camera,
                   "nav camera: v4l2:/dev/videoN[:WxH[@FPS]], gst:PIPELINE (ending in appsink), dataset:DIR, "
-                  "render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,seed=N] (SITL: rendered at the simulator's true pose; change: geometric change 0..3, misreg/offset: the map misregistered against the rendered world, m)");
+                  "render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,seed=N] (SITL: rendered at the simulator's true pose; change: geometric change 0..3, misreg/offset: the map misregistered against the rendered world, m; mount: the camera mounted off the IMU by roll/pitch/yaw deg, within 5)");
   cmd->add_option("--camera-config", o->cfg.camera_config,
                   "camera YAML (OpenCV calibration keys, camera_to_body_rpy_deg, latency_s, time_offset_s, rate_hz); "
                   "default: the simulator's 960x720 60 deg camera");

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numbers>
 #include <deque>
 #include <fstream>
 #include <map>
@@ -174,7 +175,9 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
   sim::FlightModel model(plan, params, c.model_rate_hz);
   const double dt = model.dt_s();
   sim::ImuErrorGenerator imu_errors(sim::ImuNoiseModel::mems(), sim::derive_seed(c.seed, "imu"), dt);
-  sim::TelemetrySynth telemetry(sim::TelemetryNoiseModel{}, sim::derive_seed(c.seed, "telemetry"));
+  sim::TelemetryNoiseModel telemetry_model;
+  telemetry_model.roll_pitch_slow_sigma_rad = c.ahrs_slow_tilt_deg * std::numbers::pi / 180.0;
+  sim::TelemetrySynth telemetry(telemetry_model, sim::derive_seed(c.seed, "telemetry"));
   sim::Rng rng(sim::derive_seed(c.seed, "autopilot"));
   const double baro_weather_offset_m = rng.normal(30.0);  // pressure altitude vs MSL today
 

@@ -38,6 +38,8 @@ struct AutopilotSimConfig {
   std::vector<std::pair<double, double>> blank_spans_s;  // camera sees cloud (NAMED_VALUE_FLOAT sim_cloud)
   std::vector<std::pair<double, double>> outages_s;      // the autopilot sends nothing (IMU and camera vanish)
   double gps_jam_at_s = 5.0;     // its own GPS: 3D fix until then, no fix after (0: never a fix)
+  // Its ATTITUDE's slow roll/pitch error (an AHRS without GPS), sigma per axis, Gauss-Markov tau 30 s (0: none).
+  double ahrs_slow_tilt_deg = 0.0;
   std::vector<HintPlan> hints;
   bool navigate_on_gps_input = false;  // guidance flies on what GPS_INPUT says, not on the truth
   std::string listen = "tcpin://127.0.0.1:5760";

@@ -15,7 +15,7 @@ std::unique_ptr<FrameSource> make_frame_source(const std::string& spec, const So
   if (spec.starts_with("render:")) return make_render_source(rest(7), options);
   throw std::invalid_argument("camera '" + spec +
                               "': expected v4l2:/dev/videoN[:WxH[@FPS]], gst:PIPELINE (ending in appsink), "
-                              "dataset:DIR or render:IMAGERY[,season=S][,seed=N]");
+                              "dataset:DIR or render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,seed=N]");
 }
 
 }  // namespace orthonav::camera

@@ -64,7 +64,8 @@ struct SourceOptions {
 //   v4l2:/dev/videoN[:WxH[@FPS]]     a V4L2 camera (OpenCV's V4L2 back-end)
 //   gst:PIPELINE                     a GStreamer pipeline ending in appsink (Jetson: nvarguscamerasrc ...)
 //   dataset:DIR                      a replay dataset's frames at their recorded times, then end of stream
-//   render:IMAGERY[,season=S][,seed=N]  nadir frames rendered from the pose the simulator reports
+//   render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,seed=N]  nadir frames rendered
+//     from the pose the simulator reports (mount: the camera off the IMU by roll/pitch/yaw, deg)
 // Throws std::invalid_argument naming the accepted forms when SRC is none of them.
 std::unique_ptr<FrameSource> make_frame_source(const std::string& spec, const SourceOptions& options);
 

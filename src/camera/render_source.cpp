@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <ctime>
 #include <cmath>
+#include <numbers>
 #include <optional>
 #include <sstream>
 #include <stdexcept>
@@ -35,6 +36,9 @@ struct WorldOptions {
   double geometric_change = 0.0;  // content change 0..3
   double misregistration_m = 0.0; // the map's smooth misregistration against the world, RMS per axis
   double map_offset_m = 0.0;      // and its global offset
+  // The camera mounted off the IMU by this (roll, pitch, yaw about the body axes): it renders from
+  // the body turned by it, while the navigator believes the nominal mount.
+  geo::EulerRad mount_error{};
 };
 
 class RenderSource final : public FrameSource {
@@ -82,7 +86,8 @@ class RenderSource final : public FrameSource {
     const double dt = now - pose->t_s;
     Eigen::Vector3d p = frame_->to_ned({pose->lat_deg, pose->lon_deg, pose->alt_msl_m});
     if (pose->has_velocity) p += dt * Eigen::Vector3d(pose->v_ned_mps[0], pose->v_ned_mps[1], pose->v_ned_mps[2]);
-    const Eigen::Quaterniond q = geo::quat_from_euler({pose->roll_rad, pose->pitch_rad, pose->yaw_rad});
+    const Eigen::Quaterniond q =
+        geo::quat_from_euler({pose->roll_rad, pose->pitch_rad, pose->yaw_rad}) * geo::quat_from_euler(world_.mount_error);
     const auto& cam = o_.config.model;
     if (!renderer_) {
       renderer_.emplace(*raster_, *frame_, cam, sim::Terrain::flat(0.0),
@@ -132,7 +137,8 @@ std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const So
   std::getline(ss, path, ',');
   WorldOptions world;
   std::uint64_t seed = 1;
-  const std::string usage = "expected render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,seed=N]";
+  const std::string usage = "expected render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,seed=N]";
+  double mount_deg[3] = {0.0, 0.0, 0.0};
   while (std::getline(ss, part, ',')) {
     try {
       if (part.starts_with("season=")) world.season = std::stod(part.substr(7));
@@ -140,6 +146,17 @@ std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const So
       else if (part.starts_with("misreg=")) world.misregistration_m = std::stod(part.substr(7));
       else if (part.starts_with("offset=")) world.map_offset_m = std::stod(part.substr(7));
       else if (part.starts_with("seed=")) seed = std::stoull(part.substr(5));
+      else if (part.starts_with("mount=")) {
+        std::stringstream m(part.substr(6));
+        std::string v;
+        for (int i = 0; i < 3; ++i) {
+          if (!std::getline(m, v, '/')) throw std::invalid_argument(part);
+          std::size_t used = 0;
+          mount_deg[i] = std::stod(v, &used);
+          if (used != v.size()) throw std::invalid_argument(part);
+        }
+        if (std::getline(m, v, '/')) throw std::invalid_argument(part);
+      }
       else throw std::invalid_argument(part);
     } catch (const std::exception&) {
       throw std::invalid_argument("camera 'render:" + arg + "': " + usage + ", not '" + part + "'");
@@ -152,6 +169,10 @@ std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const So
   if (!(world.misregistration_m >= 0.0 && world.misregistration_m <= 50.0) ||
       !(world.map_offset_m >= 0.0 && world.map_offset_m <= 200.0))
     throw std::invalid_argument("camera render: misreg must be 0..50 m and offset 0..200 m");
+  for (double d : mount_deg)
+    if (!(std::abs(d) <= 5.0)) throw std::invalid_argument("camera render: mount must be R/P/Y within +-5 deg each");
+  world.mount_error = {mount_deg[0] * std::numbers::pi / 180.0, mount_deg[1] * std::numbers::pi / 180.0,
+                       mount_deg[2] * std::numbers::pi / 180.0};
   return std::make_unique<RenderSource>(path, world, seed, o);
 }
 
