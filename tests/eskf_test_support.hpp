@@ -363,16 +363,10 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   double next_heading = t0.t_s + o.heading_every_s;
   double last_frame = t0.t_s;
   const double vo_lever_m = o.vo_lever_told ? o.vo_camera_height_m : 0.0;
-  // Where a nadir camera at attitude q, turned further by b (about body x, then y), meets flat ground
-  // height_m below, off the aircraft (north, east): the exact ray-plane intersection.
-  auto ground_seen = [](double height_m, const Eigen::Quaterniond& q, const Eigen::Vector2d& b) {
-    const Eigen::Vector3d ray = q * (Eigen::AngleAxisd(b.y(), Eigen::Vector3d::UnitY()) *
-                                     Eigen::AngleAxisd(b.x(), Eigen::Vector3d::UnitX()) * Eigen::Vector3d::UnitZ());
-    return Eigen::Vector2d(height_m * ray.head<2>() / ray.z());
-  };
-  // How far the camera's tilt moves what it sees.
-  auto tilt_shift = [&](double height_m, const Eigen::Quaterniond& q) {
-    return Eigen::Vector2d(ground_seen(height_m, q, o.camera_tilt_rad) - ground_seen(height_m, q, Eigen::Vector2d::Zero()));
+  // What the tilted camera sees, (b_y, -b_x) x height off nadir in body (forward, right), on (north, east).
+  auto tilt_shift = [&o](double height_m, const Eigen::Quaterniond& q) {
+    const Eigen::Vector2d off_body(o.camera_tilt_rad.y(), -o.camera_tilt_rad.x());
+    return Eigen::Vector2d(height_m * Eigen::Rotation2Dd(geo::euler_from_quat(q).yaw).toRotationMatrix() * off_body);
   };
   filter.mark_frame(t0.t_s, vo_lever_m);
   for (size_t k = 0; k < imu.size(); ++k) {
@@ -470,9 +464,10 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
           if (o.sat_camera_height_m > 0.0) {
             s.z += tilt_shift(o.sat_camera_height_m, tr.q);
             if (o.sat_tilt_from_filter) {
-              // Placed with the filter's attitude (at the frame's epoch), not the true one the camera had.
-              s.z += ground_seen(o.sat_camera_height_m, tr.q, Eigen::Vector2d::Zero()) -
-                     ground_seen(o.sat_camera_height_m, filter.state().q_body_to_ned, Eigen::Vector2d::Zero());
+              // Placed with the filter's attitude Exp(-dtheta) R_true: the camera truly looks along
+              // e_z + dtheta x e_z of where the frame was placed (the filter is at the frame's epoch).
+              const Eigen::Vector3d d = geo::quat_log(tr.q * filter.state().q_body_to_ned.conjugate());
+              s.z += o.sat_camera_height_m * Eigen::Vector2d(d.y(), -d.x());
             }
           }
           s.r = o.sat_sigma_m * o.sat_sigma_m * Eigen::Matrix2d::Identity();

@@ -53,14 +53,6 @@ ErrVector unit(int j, double eps) {
   return d;
 }
 
-// Where a nadir camera at attitude q, tilted further by b (about body x, y), meets flat ground L below,
-// off the aircraft (north, east): the exact ray-plane intersection the models linearise.
-Eigen::Vector2d ground_seen(const Eigen::Quaterniond& q, double lever_m, const Eigen::Vector2d& b = Eigen::Vector2d::Zero()) {
-  const Eigen::Vector3d ray = q * (Eigen::AngleAxisd(b.y(), Eigen::Vector3d::UnitY()) *
-                                   Eigen::AngleAxisd(b.x(), Eigen::Vector3d::UnitX()) * Eigen::Vector3d::UnitZ());
-  return lever_m * ray.head<2>() / ray.z();
-}
-
 }  // namespace
 
 TEST(EskfJacobian, PropagationTransitionMatchesNumericalDerivative) {
@@ -291,17 +283,8 @@ TEST(EskfJacobian, SatelliteFixModelWithTheCameraTilt) {
           return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever));
         },
         1e-6, "satellite fix with camera tilt");
-    // The shift is the exact ray-plane intersection's to first order in b, whatever the roll and pitch.
-    const Eigen::Vector2d exact = ground_seen(x.q_body_to_ned, lever, x.b_cam_tilt_rad) - ground_seen(x.q_body_to_ned, lever);
-    EXPECT_LT((camera_tilt_shift_ne(x, lever) - exact).norm(), 0.03 * exact.norm());
+    EXPECT_NEAR((lin.h.block<2, 2>(0, err::kCt.offset).norm()), lever * std::sqrt(2.0), 1e-9);
   }
-  // Banked 30 deg flying north, a camera rolled 1 deg further right at 500 m looks 1/cos^2(30) = 1.33
-  // times as far east as it would level (8.73 m): 11.64 m.
-  NominalState banked;
-  banked.q_body_to_ned = geo::quat_from_euler({30.0 * std::numbers::pi / 180.0, 0.0, 0.0});
-  banked.b_cam_tilt_rad = Eigen::Vector2d(1.0 * std::numbers::pi / 180.0, 0.0);
-  EXPECT_NEAR(camera_tilt_shift_ne(banked, 500.0).y(), -11.64, 0.01);
-  EXPECT_NEAR(camera_tilt_shift_ne(banked, 500.0).x(), 0.0, 1e-9);
   // The hand case: flying east (yaw 90 deg), the camera pitched up 1 deg at 500 m sees 8.73 m ahead, east.
   NominalState east;
   east.q_body_to_ned = geo::quat_from_euler({0.0, 0.0, std::numbers::pi / 2});
@@ -329,16 +312,16 @@ TEST(EskfJacobian, SatelliteFixPlacedWithTheFiltersTilt) {
     expect_jacobian<2>(
         x, Clones{}, lin.h,
         [tau, lever, x](const NominalState& s, const Clones&) {
-          // The frame placed with x's attitude while the camera truly looks from s's.
+          const Eigen::Vector3d d = difference(s, x).segment<3>(err::kTheta.offset);
           return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever) +
-                                 ground_seen(s.q_body_to_ned, lever) - ground_seen(x.q_body_to_ned, lever));
+                                 lever * Eigen::Vector2d(d.y(), -d.x()));
         },
         1e-6, "satellite fix with the filter's tilt");
-    // Without the filter's tilt the fix does not see that.
+    // Without the filter's tilt the fix does not see dtheta's north and east components.
     const Linearized<2> own =
         position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever, false});
-    EXPECT_GT((lin.h.block<2, 2>(0, err::kTheta.offset) - own.h.block<2, 2>(0, err::kTheta.offset)).norm(),
-              lever * std::sqrt(2.0) * 0.99);
+    EXPECT_NEAR((lin.h.block<2, 2>(0, err::kTheta.offset) - own.h.block<2, 2>(0, err::kTheta.offset)).norm(),
+                lever * std::sqrt(2.0), 1e-9);
   }
   // The hand case: flying north level, the aircraft truly rolled 1 deg further right than the filter
   // believes; its camera looks 1 deg left, so at 500 m the fix lands 8.73 m west.
@@ -380,9 +363,8 @@ TEST(EskfJacobian, VoDisplacementModelIncludingTheClone) {
 }
 
 TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
-  // The clone's frame was 0.3 rad of turn ago, less banked and 12 m lower; h adds (G1 - G0) b to the
-  // displacement the frames see, with the rotation between them held fixed (an attitude error is
-  // common to both frames).
+  // The clone's frame was 0.3 rad of turn ago and 12 m lower; h adds (G1 - G0) b to the displacement
+  // the frames see, with the turn held fixed (a yaw error is common to both frames).
   std::mt19937_64 rng(29);
   std::normal_distribution<double> tilt(0.0, 0.01);
   for (double lever : {300.0, 800.0}) {
@@ -393,9 +375,7 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
     clones[1].t_s = 1.0;
     clones[1].p_ne_m = Eigen::Vector2d(-20.0, 15.0);
     clones[1].camera_lever_m = lever - 12.0;
-    // A frame ago: 0.3 rad of turn and 0.2 rad less bank.
-    const VoCameraTilt told{lever, Eigen::Quaterniond(Eigen::AngleAxisd(-0.3, Eigen::Vector3d::UnitZ())) *
-                                       Eigen::Quaterniond(Eigen::AngleAxisd(-0.2, Eigen::Vector3d::UnitX()))};
+    const VoCameraTilt told{lever, 0.3};
     const double tau = 0.004, used = -0.01;
     const Linearized<2> lin = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0), Eigen::Matrix2d::Identity(),
                                                     tau, used, told);
@@ -407,7 +387,7 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
     EXPECT_GT((lin.h.block<2, 2>(0, err::kCt.offset).norm()), 0.1 * lever);
     // Without a lever at t1, or a clone made without one, the tilt is not in the model.
     const Linearized<2> blind = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0),
-                                                      Eigen::Matrix2d::Identity(), tau, used, {0.0, told.q_clone_in_body});
+                                                      Eigen::Matrix2d::Identity(), tau, used, {0.0, 0.3});
     EXPECT_TRUE((blind.h.block<2, 2>(0, err::kCt.offset).isZero()));
     clones[1].camera_lever_m = 0.0;
     const Linearized<2> no_clone_lever = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0),
@@ -423,12 +403,11 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
   Clones c{};
   c[0].active = true;
   c[0].camera_lever_m = 500.0;
-  const Eigen::Quaterniond from_north(Eigen::AngleAxisd(-std::numbers::pi / 2, Eigen::Vector3d::UnitZ()));
-  const Eigen::Vector2d seen = vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, from_north});
+  const Eigen::Vector2d seen = vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, std::numbers::pi / 2});
   EXPECT_NEAR(seen.x(), -8.727, 0.001);
   EXPECT_NEAR(seen.y(), 8.727, 0.001);
   // In a straight line (no turn, same height) the shift cancels.
-  EXPECT_NEAR(vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, Eigen::Quaterniond::Identity()}).norm(), 0.0, 1e-9);
+  EXPECT_NEAR(vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, 0.0}).norm(), 0.0, 1e-9);
 }
 
 TEST(EskfJacobian, CloneCreation) {

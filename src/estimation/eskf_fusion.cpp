@@ -126,9 +126,8 @@ FusionOutcome Eskf::apply_attitude(Core& c, const MeasurementRecord& r, bool fir
     zt.roll = z.roll - c.x.b_ahrs_tilt_rad.x();
     zt.pitch = z.pitch - c.x.b_ahrs_tilt_rad.y();
     zt.yaw = geo::wrap_pi(z.yaw - c.x.b_ahrs_yaw_rad);
-    const Eigen::Quaterniond q_before = c.x.q_body_to_ned;
+    shift_clone_yaws(c.clones, geo::wrap_pi(zt.yaw - geo::euler_from_quat(c.x.q_body_to_ned).yaw));
     c.x.q_body_to_ned = geo::quat_from_euler(zt);
-    shift_clone_attitudes(c.clones, c.x.q_body_to_ned * q_before.conjugate());
     const Eigen::Matrix3d e = euler_to_global_rotation(zt);
     constexpr int T = err::kTheta.offset;
     constexpr std::array<int, 3> kB{err::kAt.offset, err::kAt.offset + 1, err::kBy.offset};
@@ -232,7 +231,7 @@ FusionOutcome Eskf::apply_vo(Core& c, const MeasurementRecord& r) {
     return FusionOutcome::kRejectedNoClone;
   }
   const Eigen::Vector2d z = r.z.head<2>();
-  const VoCameraTilt tilt{r.lever_m, c.x.q_body_to_ned.conjugate() * c.clones[slot].q_body_to_ned};
+  const VoCameraTilt tilt{r.lever_m, geo::wrap_pi(heading_h(c.x) - c.clones[slot].yaw_rad)};
   const Linearized<2> lin = vo_displacement_model(c.x, c.clones, slot, z, r.r, r.t_s - c.t_s, r.z(2), tilt);
   FusionOutcome o =
       kalman_update<2>(c, AidKind::kVisualOdometry, lin.y, lin.h, lin.r, z, r.t_s, config_.vo.aid.gate_enabled);
@@ -264,7 +263,7 @@ void Eskf::apply_clone(Core& c, const MeasurementRecord& r) const {
   c.clones[slot].active = true;
   c.clones[slot].t_s = r.t_s;
   c.clones[slot].p_ne_m = position_ne_h(c.x, tau);
-  c.clones[slot].q_body_to_ned = c.x.q_body_to_ned;
+  c.clones[slot].yaw_rad = heading_h(c.x);
   c.clones[slot].camera_lever_m = r.lever_m;
 }
 

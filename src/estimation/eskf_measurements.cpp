@@ -78,58 +78,29 @@ Eigen::Matrix2d rot_ne(double a) {
   return r;
 }
 
-// The camera looks along the body's z axis (a nadir mount); a tilt b (about body x, y) turns that
-// ray by R N b, N = [0 1; -1 0; 0 0] ((a x e_z) for a = (b_x, b_y, 0)).
-const Eigen::Matrix<double, 3, 2> kTiltToRay{{0.0, 1.0}, {-1.0, 0.0}, {0.0, 0.0}};
+// Where a camera turned by a small rotation a (its x, y components) looks on the ground, per unit of
+// height: (a x e_z) restricted to the horizontal = (a_y, -a_x). In body axes for the camera tilt, in
+// NED for the filter's attitude error.
+const Eigen::Matrix2d kNadirShift{{0.0, 1.0}, {-1.0, 0.0}};
 
-// Rays flatter than this (72 deg off the vertical) meet the ground too far away to model.
-constexpr double kMinRayDown = 0.3;
+// d Rz / d yaw = Rz rot90.
+const Eigen::Matrix2d kRot90{{0.0, -1.0}, {1.0, 0.0}};
 
-// A ray v from the camera meets the ground L below at g = L v_ne / v_d (off the aircraft).
-// d g / d v = (L / v_d) [I2, -v_ne / v_d].
-Eigen::Matrix<double, 2, 3> ground_point_jacobian(const Vector3d& v, double lever_m) {
-  Eigen::Matrix<double, 2, 3> j;
-  j.leftCols<2>() = Eigen::Matrix2d::Identity();
-  j.col(2) = -v.head<2>() / v.z();
-  return (lever_m / v.z()) * j;
-}
-
-// d (J_g(v) w) / d v for a fixed w: the second derivative of g along w.
-Eigen::Matrix<double, 2, 3> ground_point_hessian_along(const Vector3d& v, const Vector3d& w, double lever_m) {
-  Eigen::Matrix<double, 2, 3> d;
-  const double vd = v.z();
-  d.leftCols<2>() = -(lever_m * w.z() / (vd * vd)) * Eigen::Matrix2d::Identity();
-  d.col(2) = -(lever_m / (vd * vd)) * w.head<2>() + (2.0 * lever_m * w.z() / (vd * vd * vd)) * v.head<2>();
-  return d;
-}
-
-// d (G(q) b) / d dtheta, the global attitude error turning both the boresight v and the tilt's
-// ray change w = R N b: d v = -[v]x dtheta, d w = -[w]x dtheta.
-Eigen::Matrix<double, 2, 3> camera_tilt_shift_theta(const Eigen::Quaterniond& q, double lever_m, const Vector2d& b) {
-  const Eigen::Matrix3d r = q.toRotationMatrix();
-  const Vector3d v = r.col(2), w = r * kTiltToRay * b;
-  if (v.z() < kMinRayDown) return Eigen::Matrix<double, 2, 3>::Zero();
-  return -ground_point_jacobian(v, lever_m) * skew(w) - ground_point_hessian_along(v, w, lever_m) * skew(v);
-}
-
-// The VO tilt term's G1 - G0, G0 at the clone's attitude as seen from the current one (zero when
-// either end has no lever).
-Eigen::Matrix2d vo_tilt_jacobian(const Eigen::Quaterniond& q1, const CloneSlot& clone, const VoCameraTilt& tilt) {
+// The VO tilt term's G1 - G0 at the current yaw (zero when either end has no lever).
+Eigen::Matrix2d vo_tilt_jacobian(double yaw_rad, const CloneSlot& clone, const VoCameraTilt& tilt) {
   if (!(tilt.lever1_m > 0.0) || !(clone.camera_lever_m > 0.0)) return Eigen::Matrix2d::Zero();
-  return camera_tilt_jacobian(q1, tilt.lever1_m) - camera_tilt_jacobian(q1 * tilt.q_clone_in_body, clone.camera_lever_m);
+  return camera_tilt_jacobian(yaw_rad, tilt.lever1_m) - camera_tilt_jacobian(yaw_rad - tilt.turn_rad, clone.camera_lever_m);
 }
 
 }  // namespace
 
-Eigen::Matrix2d camera_tilt_jacobian(const Eigen::Quaterniond& q_body_to_ned, double camera_lever_m) {
-  const Eigen::Matrix3d r = q_body_to_ned.toRotationMatrix();
-  const Vector3d v = r.col(2);
-  if (!(camera_lever_m > 0.0) || v.z() < kMinRayDown) return Eigen::Matrix2d::Zero();
-  return ground_point_jacobian(v, camera_lever_m) * r * kTiltToRay;
+// d s / d b (camera_tilt_shift_ne): L Rz(yaw) kNadirShift.
+Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
+  return camera_lever_m * rot_ne(yaw_rad) * kNadirShift;
 }
 
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m) {
-  return camera_tilt_jacobian(x.q_body_to_ned, camera_lever_m) * x.b_cam_tilt_rad;
+  return camera_tilt_jacobian(heading_h(x), camera_lever_m) * x.b_cam_tilt_rad;
 }
 
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
@@ -139,14 +110,16 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
   out.h.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
   out.h.block<2, 2>(0, err::kV.offset) = tau_s * Eigen::Matrix2d::Identity();
   const double lever = pointing.lever_m;
-  const Vector3d v = x.q_body_to_ned.toRotationMatrix().col(2);
-  if (lever > 0.0 && v.z() >= kMinRayDown) {
-    const Eigen::Matrix2d hb = camera_tilt_jacobian(x.q_body_to_ned, lever);
-    out.y -= hb * x.b_cam_tilt_rad;
+  if (lever > 0.0) {
+    const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+    const Eigen::Matrix2d hb = camera_tilt_jacobian(e.yaw, lever);
+    const Vector2d shift = hb * x.b_cam_tilt_rad;
+    out.y -= shift;
     out.h.block<2, 2>(0, err::kCt.offset) = hb;
-    out.h.block<2, 3>(0, err::kTheta.offset) = camera_tilt_shift_theta(x.q_body_to_ned, lever, x.b_cam_tilt_rad);
-    // Placed with the filter's attitude, the frame's true boresight is Exp(dtheta) v: d v = -[v]x dtheta.
-    if (pointing.tilt_from_filter) out.h.block<2, 3>(0, err::kTheta.offset) -= ground_point_jacobian(v, lever) * skew(v);
+    // The shift turns with the yaw: d s / d dtheta = (d Rz / d yaw) M b L  (d yaw / d dtheta), the
+    // latter the heading model's row.
+    out.h.block<2, 3>(0, err::kTheta.offset) = (kRot90 * shift) * euler_to_global_rotation(e).inverse().row(2);
+    if (pointing.tilt_from_filter) out.h.block<2, 2>(0, err::kTheta.offset) += lever * kNadirShift;
   }
   out.r = r_ne_m2;
   out.ok = true;
@@ -157,7 +130,7 @@ Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot
                            double heading_offset_used_rad, const VoCameraTilt& tilt) {
   const double a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
   const Vector2d seen = position_ne_h(x, tau1_s) - clones[slot].p_ne_m +
-                        vo_tilt_jacobian(x.q_body_to_ned, clones[slot], tilt) * x.b_cam_tilt_rad;
+                        vo_tilt_jacobian(heading_h(x), clones[slot], tilt) * x.b_cam_tilt_rad;
   return x.k_vo * rot_ne(a) * seen;
 }
 
@@ -171,7 +144,8 @@ Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones,
   const Eigen::Matrix2d r = rot_ne(a);
   Eigen::Matrix2d dr;  // d Rz / da
   dr << -std::sin(a), -std::cos(a), std::cos(a), -std::sin(a);
-  const Eigen::Matrix2d g = vo_tilt_jacobian(x.q_body_to_ned, clones[slot], tilt);
+  const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+  const Eigen::Matrix2d g = vo_tilt_jacobian(e.yaw, clones[slot], tilt);
   const Vector2d d = position_ne_h(x, tau1_s) - clones[slot].p_ne_m + g * x.b_cam_tilt_rad;
   out.h.block<2, 2>(0, err::kP.offset) = k * r;
   out.h.block<2, 2>(0, err::kV.offset) = k * tau1_s * r;
@@ -180,12 +154,9 @@ Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones,
   out.h.block<2, 1>(0, err::kK.offset) = r * d;
   if (!g.isZero()) {
     out.h.block<2, 2>(0, err::kCt.offset) = k * r * g;
-    // The attitude error is common to both frames: it turns both shifts.
-    const Eigen::Quaterniond q0 = x.q_body_to_ned * tilt.q_clone_in_body;
+    // Both G turn with the yaw: d (G b) / d yaw = rot90 G b (Rz' = rot90 Rz, and rot90 commutes with Rz).
     out.h.block<2, 3>(0, err::kTheta.offset) =
-        k * r *
-        (camera_tilt_shift_theta(x.q_body_to_ned, tilt.lever1_m, x.b_cam_tilt_rad) -
-         camera_tilt_shift_theta(q0, clones[slot].camera_lever_m, x.b_cam_tilt_rad));
+        k * r * (kRot90 * g * x.b_cam_tilt_rad) * euler_to_global_rotation(e).inverse().row(2);
   }
   out.r = r_ne_m2;
   out.ok = true;

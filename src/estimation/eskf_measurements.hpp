@@ -55,27 +55,24 @@ struct CameraPointing {
 };
 
 // z = p_ne(t_m) in the local frame; h = p_ne + tau v_ne (+ the camera tilt's shift for a satellite fix).
-// The camera's ray v (NED, from the aircraft) meets the ground L below at g = L v_ne / v_d, so
-// d g / d v = J_g = (L / v_d) [I2, -v_ne / v_d]. A frame placed with the filter's tilt, whose true
-// attitude is Exp(dtheta) R, truly looks along v + dtheta x v: the fix moves by J_g (dtheta x v),
-// H_theta += -J_g [v]x (level flight: L (dtheta_e, -dtheta_n), H_theta[0:2] = L [0 1; -1 0]; banked 30
-// deg, 1/cos^2 = 1.33 times that across the wing). The nominal shift is zero (dtheta's mean is zero).
+// A frame placed with the filter's tilt, whose true attitude is Exp(dtheta) R, looks along
+// e_z + dtheta x e_z: the fix moves by L (dtheta_e, -dtheta_n) (global error, NED; small angles),
+// H_theta[0:2] = L [0 1; -1 0]. The nominal shift is zero (dtheta's mean is zero).
 Vector2d position_ne_h(const NominalState& x, double tau_s);
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
                                 double tau_s, const CameraPointing& pointing = {});
 
 // --- The camera tilt's shift of a satellite fix ---
 // The matcher places the frame with the filter's attitude and the nominal mount. A camera tilted
-// further by b = (about body x, about body y) looks along R (e_z + N b), N b = (b_y, -b_x, 0): off
-// nadir by (b_y, -b_x) in body (forward, right). The fix lands, at lever L (the camera's height above
-// the ground), s = G b off, with
-//   G = J_g(v) R N,  v = R e_z   (first order in b, any roll and pitch; level: G = L Rz(yaw) [0 1; -1 0]),
-//   H_b = G, H_theta = d (G b) / d dtheta (dtheta turns both v and R N b).
-// Its direction turns with the heading while a map offset does not: fixes at different headings
-// separate the two. Rays more than 72 deg off the vertical are not modelled (G = 0).
+// further by b = (about body x, about body y) looks along e_z + b x e_z, i.e. (b_y, -b_x) off nadir
+// in body (forward, right), so the fix lands, at lever L (the camera's height above the ground):
+//   s = L Rz(yaw) (b_y, -b_x)  on (north, east)   (small angles; the aircraft's own roll and pitch
+//                                                  change it at second order only)
+//   H_b = L Rz(yaw) [0 1; -1 0]. Its direction turns with the heading while a map offset does not:
+// fixes at different headings separate the two.
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m);
-// G at one frame's attitude and lever.
-Eigen::Matrix2d camera_tilt_jacobian(const Eigen::Quaterniond& q_body_to_ned, double camera_lever_m);
+// d s / d b = L Rz(yaw) [0 1; -1 0], at the heading and lever of one frame.
+Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m);
 
 // --- Visual odometry: ground-plane displacement over [t0, t1] ---
 // VO measures the displacement in the camera's heading frame, scaled by k (its focal and height
@@ -86,20 +83,19 @@ Eigen::Matrix2d camera_tilt_jacobian(const Eigen::Quaterniond& q_body_to_ned, do
 // H: dp -> k Rz, dv -> k tau1 Rz, clone_k -> -k Rz, db_yaw -> k Rz' D, dk -> Rz D. So a fix at each end
 // of a VO chain observes the heading bias (cross-track) and the scale (along-track).
 // The camera tilt b (body axes) shifts what each frame sees by G b, G = camera_tilt_jacobian at that
-// frame's attitude and height (the fix model's shift). A shift both frames share cancels; in a turn it
+// frame's heading and height (the fix model's shift). A shift both frames share cancels; in a turn it
 // does not: D is seen as D + (G1 - G0) b. At 800 m a 1 deg tilt moves the seen ground by 14 m, so a
-// 90 deg turn adds 20 m to the VO chain through it, and rolling into a 30 deg bank 4.6 m more across
-// the wing. The filter's attitude error is common to both frames (the clone is a frame old), so G0 is
-// taken at the clone's attitude as seen from the current one, q0 = q q_rel (q_rel held fixed):
-//   h = k Rz(a) (D + (G(q) - G(q q_rel)) b),  H_b = k Rz(a) (G1 - G0),
-//   H_theta += k Rz(a) (d (G1 b) - d (G0 b)) / d dtheta   (second order: turn x b).
+// 90 deg turn adds 20 m to the VO chain through it. The filter's yaw error is common to both frames
+// (the clone is a frame old), so G0 is taken at the current yaw less the turn since the clone:
+//   G1 = L1 Rz(yaw) M,  G0 = L0 Rz(yaw - turn) M,  M = [0 1; -1 0],
+//   h = k Rz(a) (D + (G1 - G0) b),  H_b = k Rz(a) (G1 - G0),
+//   H_theta += k Rz(a) (L1 Rz(yaw) - L0 Rz(yaw - turn)) rot90 M b (d yaw / d dtheta)  (second order: turn x b).
 // (A yaw error at t1 alone would move all of G1 b, 16 m per rad at 1 deg and 800 m, and drag the
-// heading with every VO update.) L0 is the clone's (CloneSlot); without a lever at both ends the term
-// is left out.
+// heading with every VO update.) L0 is the clone's (CloneSlot), turn the nominal yaw change since it;
+// without a lever at both ends the term is left out.
 struct VoCameraTilt {
   double lever1_m = 0.0;  // the camera's height above the ground at t1 (0: no tilt term)
-  // The clone's attitude in the current body frame, q_clone = q(t1) q_clone_in_body.
-  Eigen::Quaterniond q_clone_in_body = Eigen::Quaterniond::Identity();
+  double turn_rad = 0.0;  // yaw(t1) - yaw(t0), held fixed in the linearization
 };
 Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s,
                            double heading_offset_used_rad, const VoCameraTilt& tilt = {});

@@ -122,10 +122,10 @@ struct CloneSlot {
   bool active = false;
   double t_s = 0.0;                  // the camera-frame time the clone stands for
   Vector2d p_ne_m = Vector2d::Zero();  // estimate of p_ne(t_s), refined by later updates
-  // The nominal attitude and the camera's height above the ground at that frame: a later VO interval
-  // from it sees the camera tilt's shift change as the aircraft turns (eskf_measurements.hpp). Height
-  // 0: not given, that VO has no tilt term.
-  Eigen::Quaterniond q_body_to_ned = Eigen::Quaterniond::Identity();
+  // The nominal yaw and the camera's height above the ground at that frame: a later VO interval from
+  // it sees the camera tilt's shift change as the aircraft turns (eskf_measurements.hpp). Height 0:
+  // not given, that VO has no tilt term.
+  double yaw_rad = 0.0;
   double camera_lever_m = 0.0;
 };
 using Clones = std::array<CloneSlot, kMaxClones>;

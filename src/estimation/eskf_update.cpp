@@ -4,6 +4,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "geo/attitude.hpp"
+
 namespace orthonav::estimation::eskf {
 
 template <int M>
@@ -47,16 +49,16 @@ template UpdateResult<3> kalman_update<3>(AugCov&, const Eigen::Matrix<double, 3
                                           const Eigen::Matrix<double, 3, kAugSize>&, const Eigen::Matrix<double, 3, 3>&,
                                           double);
 
-void shift_clone_attitudes(Clones& clones, const Eigen::Quaterniond& dq) {
+void shift_clone_yaws(Clones& clones, double dyaw_rad) {
   for (CloneSlot& c : clones) {
-    if (c.active) c.q_body_to_ned = (dq * c.q_body_to_ned).normalized();
+    if (c.active) c.yaw_rad = geo::wrap_pi(c.yaw_rad + dyaw_rad);
   }
 }
 
 void inject_correction(NominalState& x, Clones& clones, AugCov& p, const AugVector& dx) {
-  const Eigen::Quaterniond q_before = x.q_body_to_ned;
+  const double yaw_before = geo::euler_from_quat(x.q_body_to_ned).yaw;
   x = inject(x, dx.head<err::kSize>());
-  shift_clone_attitudes(clones, x.q_body_to_ned * q_before.conjugate());
+  shift_clone_yaws(clones, geo::wrap_pi(geo::euler_from_quat(x.q_body_to_ned).yaw - yaw_before));
   for (int k = 0; k < kMaxClones; ++k) {
     if (clones[k].active) clones[k].p_ne_m += dx.segment<kCloneDim>(clone_slice(k).offset);
   }

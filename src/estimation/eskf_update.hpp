@@ -27,11 +27,10 @@ UpdateResult<M> kalman_update(AugCov& p, const Eigen::Matrix<double, M, 1>& y,
 // x <- x (+) dx, active clones += their slots, then the ESKF reset for the global angle error:
 // dtheta+ = G (dtheta - dtheta_hat), G = I + [dtheta_hat]x / 2 (Sola 2017, §7.2), P <- G P G^T.
 void inject_correction(NominalState& x, Clones& clones, AugCov& p, const AugVector& dx);
-// A correction of the nominal attitude, dq (q_new = dq q_old), is taken as common to the clones'
-// frames (a frame old): their attitudes move with it, so the turn since a clone (VO's camera-tilt
-// term) is the turn flown, not the correction (a 6 deg heading correction over the first seconds
-// would read as a 2 deg/s turn).
-void shift_clone_attitudes(Clones& clones, const Eigen::Quaterniond& dq);
+// A correction of the nominal yaw is taken as common to the clones' frames (a frame old): their
+// yaws move with it, so the turn since a clone (VO's camera-tilt term) is the turn flown, not the
+// correction (a 6 deg heading correction over the first seconds would read as a 2 deg/s turn).
+void shift_clone_yaws(Clones& clones, double dyaw_rad);
 
 extern template UpdateResult<1> kalman_update<1>(AugCov&, const Eigen::Matrix<double, 1, 1>&,
                                                  const Eigen::Matrix<double, 1, kAugSize>&,
