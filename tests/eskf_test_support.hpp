@@ -204,7 +204,7 @@ struct RunOptions {
   bool sat_tilt_from_filter = false;
   // > 0: VO's frames come from that tilted camera at this height too, so in a turn VO sees the
   // change of the tilt's shift (a straight leg's cancels); vo_lever_told: and the filter is told the
-  // lever (mark_frame, fuse_vo), as the pipeline does.
+  // lever (mark_frame, fuse_vo), as the pipeline can (PipelineConfig::vo_camera_tilt).
   double vo_camera_height_m = 0.0;
   bool vo_lever_told = true;
   // > 0: the autopilot's roll and pitch carry a slow error (reported minus true), a Gauss-Markov
@@ -232,6 +232,20 @@ struct RunOptions {
   // Optional: told the outcome of every satellite fix when it is submitted.
   std::function<void(double t, FusionOutcome outcome)> sat_outcome;
 };
+
+// The tilt tests' flight aids: VO every frame, a satellite fix every 3 s (3 m per axis, 0.5 s late)
+// from a camera camera_height_m above the ground, evaluated every 2 s.
+inline RunOptions vo_and_fixes_from_height(double camera_height_m) {
+  RunOptions o;
+  o.vo_sigma_m = 0.5;
+  o.sat_every_s = 3.0;
+  o.sat_sigma_m = 3.0;
+  o.sat_delay_s = 0.5;
+  o.sat_geodetic = true;
+  o.sat_camera_height_m = camera_height_m;
+  o.eval_every_s = 2.0;
+  return o;
+}
 
 struct Epoch {
   double t_s = 0.0;

@@ -28,17 +28,10 @@ struct SlowTiltRun {
 SlowTiltRun fly(uint64_t seed, const EskfConfig& config) {
   static const Flight f = generate(mixed(120.0));
   FilterRun fr(f, seed, config);
-  RunOptions o;
-  o.vo_sigma_m = 0.5;
-  o.sat_every_s = 3.0;
-  o.sat_sigma_m = 3.0;
-  o.sat_delay_s = 0.5;
-  o.sat_geodetic = true;
-  o.sat_camera_height_m = kHeightM;
+  RunOptions o = vo_and_fixes_from_height(kHeightM);
   o.sat_tilt_from_filter = true;
   o.ahrs_tilt_sigma_rad = kSigmaRad;
   o.ahrs_tilt_tau_s = kTauS;
-  o.eval_every_s = 2.0;
   SlowTiltRun out;
   out.r = fr(o);
   out.estimate = fr.filter.ahrs_tilt_rad();

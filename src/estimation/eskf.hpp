@@ -197,8 +197,8 @@ class Eskf {
   FusionOutcome fuse_hint(double t_s, const geo::LatLon& position, double sigma_h_m);
   // The true heading (yaw, rad) at a keyframe time, measured by the satellite matcher.
   FusionOutcome fuse_heading(double t_s, double yaw_rad, double sigma_rad);
-  // Clones the position at a camera-frame time (start of a later VO interval), and the camera
-  // tilt's shift Jacobian there when camera_lever_m (the camera's height above the ground) is given.
+  // Clones the position at a camera-frame time (start of a later VO interval), with the nominal yaw
+  // and camera_lever_m (the camera's height above the ground; 0: VO from this frame has no tilt term).
   FusionOutcome mark_frame(double t_s, double camera_lever_m = 0.0);
   void set_matching_throttled(bool throttled);
 

@@ -86,6 +86,11 @@ const Eigen::Matrix2d kNadirShift{{0.0, 1.0}, {-1.0, 0.0}};
 // d Rz / d yaw = Rz rot90.
 const Eigen::Matrix2d kRot90{{0.0, -1.0}, {1.0, 0.0}};
 
+// d s / d b (camera_tilt_shift_ne): L Rz(yaw) kNadirShift.
+Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
+  return camera_lever_m * rot_ne(yaw_rad) * kNadirShift;
+}
+
 // The VO tilt term's G1 - G0 at the current yaw (zero when either end has no lever).
 Eigen::Matrix2d vo_tilt_jacobian(double yaw_rad, const CloneSlot& clone, const VoCameraTilt& tilt) {
   if (!(tilt.lever1_m > 0.0) || !(clone.camera_lever_m > 0.0)) return Eigen::Matrix2d::Zero();
@@ -93,11 +98,6 @@ Eigen::Matrix2d vo_tilt_jacobian(double yaw_rad, const CloneSlot& clone, const V
 }
 
 }  // namespace
-
-// d s / d b (camera_tilt_shift_ne): L Rz(yaw) kNadirShift.
-Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
-  return camera_lever_m * rot_ne(yaw_rad) * kNadirShift;
-}
 
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m) {
   return camera_tilt_jacobian(heading_h(x), camera_lever_m) * x.b_cam_tilt_rad;

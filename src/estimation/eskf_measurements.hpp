@@ -71,8 +71,6 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
 //   H_b = L Rz(yaw) [0 1; -1 0]. Its direction turns with the heading while a map offset does not:
 // fixes at different headings separate the two.
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m);
-// d s / d b = L Rz(yaw) [0 1; -1 0], at the heading and lever of one frame.
-Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m);
 
 // --- Visual odometry: ground-plane displacement over [t0, t1] ---
 // VO measures the displacement in the camera's heading frame, scaled by k (its focal and height
@@ -82,8 +80,8 @@ Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m);
 //   h = k Rz(a) D,  D = (p_ne + tau1 v_ne) - clone_k,  clone_k the clone of p_ne(t0).
 // H: dp -> k Rz, dv -> k tau1 Rz, clone_k -> -k Rz, db_yaw -> k Rz' D, dk -> Rz D. So a fix at each end
 // of a VO chain observes the heading bias (cross-track) and the scale (along-track).
-// The camera tilt b (body axes) shifts what each frame sees by G b, G = camera_tilt_jacobian at that
-// frame's heading and height (the fix model's shift). A shift both frames share cancels; in a turn it
+// The camera tilt b (body axes) shifts what each frame sees by G b, G = L Rz(yaw) [0 1; -1 0] at that
+// frame's heading and height (the fix model's H_b). A shift both frames share cancels; in a turn it
 // does not: D is seen as D + (G1 - G0) b. At 800 m a 1 deg tilt moves the seen ground by 14 m, so a
 // 90 deg turn adds 20 m to the VO chain through it. The filter's yaw error is common to both frames
 // (the clone is a frame old), so G0 is taken at the current yaw less the turn since the clone:
