@@ -93,9 +93,10 @@ void BM_PropagateCovarianceOnly(benchmark::State& state) {
   const VoScaleNoise scale;
   const CameraTiltNoise tilt;
   const AhrsTiltNoise ahrs_tilt;
+  const CameraTimeNoise camera_time;
   const Eigen::Vector3d g(0.01, 0.02, 0.1), a(0.1, 2.0, -9.8);
   for (auto _ : state) {
-    propagate_covariance(p, x, g, a, 1.0 / kRate, noise, heading, scale, tilt, ahrs_tilt);
+    propagate_covariance(p, x, g, a, 1.0 / kRate, noise, heading, scale, tilt, ahrs_tilt, camera_time);
     benchmark::DoNotOptimize(p.data());
   }
 }

@@ -67,14 +67,15 @@ struct Flight {
   std::vector<Sample> imu;    // exact, imu[k] held over [t_k, t_k+1]
 
   double end_s() const { return truth.back().t_s; }
-  // Truth at any time between ticks, by the same mechanisation (exact).
+  // Truth at any time between ticks, by the same mechanisation (exact); before the first tick and after
+  // the last, the end's sample extrapolated (a late camera's first frame shows the world before t0).
   Truth at(double t_s) const {
     const double rel = (t_s - truth.front().t_s) / dt_s;
     size_t k = rel <= 0.0 ? 0 : static_cast<size_t>(std::floor(rel + 1e-9));
     if (k >= imu.size()) k = imu.size() - 1;
     const double tau = t_s - truth[k].t_s;
     NavState s{truth[k].p_ned_m, truth[k].v_ned_mps, truth[k].q};
-    if (tau > 0.0) s = strapdown_step(s, imu[k].gyro_radps, imu[k].accel_mps2, tau);
+    if (tau != 0.0) s = strapdown_step(s, imu[k].gyro_radps, imu[k].accel_mps2, tau);
     Truth out;
     out.t_s = t_s;
     out.p_ned_m = s.p_ned_m;
@@ -204,9 +205,14 @@ struct RunOptions {
   bool sat_tilt_from_filter = false;
   // > 0: VO's frames come from that tilted camera at this height too, so in a turn VO sees the
   // change of the tilt's shift (a straight leg's cancels); vo_lever_told: and the filter is told the
-  // lever (mark_frame, fuse_vo), as the pipeline can (PipelineConfig::vo_camera_tilt).
+  // lever (mark_frame, fuse_vo), as the pipeline does (the tilt term also needs EskfConfig::vo_camera_tilt).
   double vo_camera_height_m = 0.0;
   bool vo_lever_told = true;
+  // The camera's exposure this long after each frame's stamp (the filter's t_cam state): VO, the
+  // satellite fixes from a camera height and the matcher's headings show the world then, while the
+  // frame's attitude and stamp are the stamp's; so what they show moves with the aircraft and, at a
+  // height, with the line of sight's swing over that time.
+  double camera_time_offset_s = 0.0;
   // > 0: the autopilot's roll and pitch carry a slow error (reported minus true), a Gauss-Markov
   // process of this sigma and ahrs_tilt_tau_s per axis, started in its stationary distribution.
   double ahrs_tilt_sigma_rad = 0.0;
@@ -382,6 +388,20 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
     const Eigen::Vector2d off_body(o.camera_tilt_rad.y(), -o.camera_tilt_rad.x());
     return Eigen::Vector2d(height_m * Eigen::Rotation2Dd(geo::euler_from_quat(q).yaw).toRotationMatrix() * off_body);
   };
+  // What the camera time offset adds to where a frame stamped t, placed with the attitude at t, shows
+  // the aircraft: its motion over the offset and, height_m above the ground, the swing of the line of
+  // sight r = R e_z, which meets the ground at height (r_n, r_e) / r_d off the aircraft.
+  auto late_shift = [&f, &o](double height_m, double t) -> Eigen::Vector2d {
+    if (o.camera_time_offset_s == 0.0) return Eigen::Vector2d::Zero();
+    const Truth stamped = f.at(t), exposed = f.at(t + o.camera_time_offset_s);
+    auto sight = [height_m](const Eigen::Quaterniond& q) {
+      const Eigen::Vector3d r = q * Eigen::Vector3d::UnitZ();
+      return Eigen::Vector2d(height_m * r.head<2>() / r.z());
+    };
+    Eigen::Vector2d s = (exposed.p_ned_m - stamped.p_ned_m).head<2>();
+    if (height_m > 0.0) s += sight(exposed.q) - sight(stamped.q);
+    return s;
+  };
   filter.mark_frame(t0.t_s, vo_lever_m);
   for (size_t k = 0; k < imu.size(); ++k) {
     const double t = imu[k].t_s;
@@ -409,6 +429,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       truth.k_vo = o.vo_scale;
       truth.b_cam_tilt_rad = o.camera_tilt_rad;
       truth.b_ahrs_tilt_rad = b_tilt;
+      truth.t_cam_s = o.camera_time_offset_s;
       Epoch e;
       e.t_s = t;
       e.ahrs_yaw_bias_rad = b_yaw;
@@ -455,6 +476,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
         Eigen::Vector2d seen = (tr.p_ned_m - f.at(last_frame).p_ned_m).head<2>();
         if (o.vo_camera_height_m > 0.0)
           seen += tilt_shift(o.vo_camera_height_m, tr.q) - tilt_shift(o.vo_camera_height_m, f.at(last_frame).q);
+        seen += late_shift(o.vo_camera_height_m, tf) - late_shift(o.vo_camera_height_m, last_frame);
         const Eigen::Vector2d d = o.vo_scale * rot * seen + o.vo_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
         const Eigen::Matrix2d r = o.vo_sigma_m * o.vo_sigma_m * Eigen::Matrix2d::Identity();
         if (o.vo_delay_s > 0.0) {
@@ -466,7 +488,8 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       filter.mark_frame(tf, vo_lever_m);
       if (o.heading_every_s > 0.0 && tf + 1e-9 >= next_heading) {
         next_heading += o.heading_every_s;
-        filter.fuse_heading(tf, geo::euler_from_quat(tr.q).yaw + o.heading_sigma_rad * nd(rng), o.heading_sigma_rad);
+        const double yaw_seen = geo::euler_from_quat(f.at(tf + o.camera_time_offset_s).q).yaw;
+        filter.fuse_heading(tf, yaw_seen + o.heading_sigma_rad * nd(rng), o.heading_sigma_rad);
       }
       if (o.sat_every_s > 0.0 && tf + 1e-9 >= next_sat) {
         next_sat += o.sat_every_s;
@@ -476,7 +499,7 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
           s.arrive_s = tf + o.sat_delay_s;
           s.z = (tr.p_ned_m + shift).head<2>() + o.sat_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
           if (o.sat_camera_height_m > 0.0) {
-            s.z += tilt_shift(o.sat_camera_height_m, tr.q);
+            s.z += tilt_shift(o.sat_camera_height_m, tr.q) + late_shift(o.sat_camera_height_m, tf);
             if (o.sat_tilt_from_filter) {
               // Placed with the filter's attitude Exp(-dtheta) R_true: the camera truly looks along
               // e_z + dtheta x e_z of where the frame was placed (the filter is at the frame's epoch).

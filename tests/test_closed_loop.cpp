@@ -202,6 +202,13 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
   EXPECT_TRUE(std::isfinite(nav["ahrs_tilt_deg"][0].get<double>()) && std::isfinite(nav["ahrs_tilt_deg"][1].get<double>()));
   EXPECT_GT(ahrs_sigma, 0.0);
   EXPECT_LE(ahrs_sigma, 0.3 + 1e-6);
+  // The camera's time offset likewise (reported; its sigma never above the 50 ms prior).
+  ASSERT_TRUE(nav.contains("camera_time_offset_ms") && nav.contains("camera_time_offset_sigma_ms"));
+  const double t_cam_ms = nav["camera_time_offset_ms"].get<double>(), t_cam_sigma_ms = nav["camera_time_offset_sigma_ms"].get<double>();
+  std::printf("[closed loop demo] camera time offset %+.1f +- %.1f ms\n", t_cam_ms, t_cam_sigma_ms);
+  EXPECT_TRUE(std::isfinite(t_cam_ms));
+  EXPECT_GT(t_cam_sigma_ms, 0.0);
+  EXPECT_LE(t_cam_sigma_ms, 50.0 + 1e-6);
   // The lifecycle through the flight, as a table: the 6 s outage is the autopilot lost, then back.
   bool lost = false, back = false;
   std::printf("[closed loop demo] lifecycle:\n| t (s) | from | to | reason |\n|---|---|---|---|\n");

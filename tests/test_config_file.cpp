@@ -211,6 +211,8 @@ TEST(SensorDatasheet, TheBundledFileHoldsTheBuiltInValues) {
   EXPECT_TRUE(near(file.camera_tilt.random_walk_rad_per_rts, built_in.camera_tilt.random_walk_rad_per_rts));
   EXPECT_TRUE(near(file.ahrs_tilt.sigma_rad, built_in.ahrs_tilt.sigma_rad));
   EXPECT_TRUE(near(file.ahrs_tilt.tau_s, built_in.ahrs_tilt.tau_s));
+  EXPECT_TRUE(near(file.camera_time.initial_sigma_s, built_in.camera_time.initial_sigma_s));
+  EXPECT_TRUE(near(file.camera_time.random_walk_s_per_rts, built_in.camera_time.random_walk_s_per_rts));
 }
 
 TEST(SensorDatasheet, GivenKeysLandInTheFilterTheOthersKeepTheirDefault) {

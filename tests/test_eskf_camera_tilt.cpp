@@ -22,12 +22,14 @@ struct TiltRun {
 
 // A 120 s flight with a 90 and a 180 deg turn in wind: VO every frame, a satellite fix every 3 s
 // (3 m per axis), both from a camera 800 m above the ground tilted by tilt_true (vo_lever_told: the
-// filter is told VO's lever, as the pipeline can with PipelineConfig::vo_camera_tilt; else its VO
-// model is blind to the tilt).
+// filter is told VO's lever and models the tilt in VO, EskfConfig::vo_camera_tilt; else its VO model
+// is blind to the tilt).
 TiltRun fly(uint64_t seed, const Eigen::Vector2d& tilt_true, const EskfConfig& config = matched_config(),
             bool vo_lever_told = true) {
   static const Flight f = generate(mixed(120.0));
-  FilterRun fr(f, seed, config);
+  EskfConfig cfg = config;
+  cfg.vo_camera_tilt = true;
+  FilterRun fr(f, seed, cfg);
   RunOptions o = vo_and_fixes_from_height(kHeightM);
   o.camera_tilt_rad = tilt_true;
   o.vo_camera_height_m = kHeightM;

@@ -109,11 +109,12 @@ TEST(EskfFlight, MonteCarloNeesInsideTheChiSquareBand) {
   const int runs = 50;
   const Flight f = generate(mixed(60.0));
   std::vector<std::vector<double>> nees_full, nees_pos;
-  // Every state but the camera tilt: these fixes carry no camera lever, so it is neither simulated
-  // nor observed (its estimate stays at the truth, 0, and would add nothing to a chi2 of 2 dof).
+  // Every state but the camera tilt and time offset: these fixes carry no camera lever, so neither is
+  // simulated nor observed by them (their estimates stay near the truth, 0, and would add almost
+  // nothing to a chi2 of their dof; test_eskf_camera_time.cpp checks the time offset's NEES).
   std::vector<int> modelled;
   for (int i = 0; i < err::kSize; ++i)
-    if (i < err::kCt.offset || i >= err::kCt.end()) modelled.push_back(i);
+    if ((i < err::kCt.offset || i >= err::kCt.end()) && i != err::kTc.offset) modelled.push_back(i);
   const int kModelled = static_cast<int>(modelled.size());
   auto nees_modelled = [&](const Epoch& e) {
     Eigen::MatrixXd p(kModelled, kModelled);

@@ -84,6 +84,7 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   const HeadingBiasNoise hn;
   const VoScaleNoise kn;
   const CameraTiltNoise tn;
+  const CameraTimeNoise cn{0.05, 2.0e-4};
   const NominalState x = sample_state(rng);
   const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
   const double dt = 0.005;
@@ -112,7 +113,8 @@ TEST(EskfJacobian, ProcessNoiseIsTheHeldSampleNoiseThroughTheMechanisation) {
   const double phi = std::exp(-dt / an.tau_s);
   expected.block<2, 2>(err::kAt.offset, err::kAt.offset) +=
       an.sigma_rad * an.sigma_rad * (1.0 - phi * phi) * Eigen::Matrix2d::Identity();
-  const ErrCov q = process_noise(n, hn, kn, tn, an, dt);
+  expected(err::kTc.offset, err::kTc.offset) += std::pow(cn.random_walk_s_per_rts, 2) * dt;
+  const ErrCov q = process_noise(n, hn, kn, tn, an, cn, dt);
   // Relative agreement; the O(|w dt|^2) left-Jacobian term in the gyro block is below 1e-4.
   EXPECT_LT((q - expected).norm(), 1e-4 * q.norm());
   // Positive semi-definite (the p-v block is exactly rank 3: one held sample drives both).
@@ -127,6 +129,7 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
   const VoScaleNoise kn;
   const CameraTiltNoise tn;
   const AhrsTiltNoise an{0.006, 2.0};  // a short tau, so the decay is well above rounding
+  const CameraTimeNoise cn{0.05, 2.0e-4};
   for (int trial = 0; trial < 10; ++trial) {
     const NominalState x = sample_state(rng);
     const Eigen::Vector3d g = sample_gyro(rng), a = sample_accel(rng);
@@ -135,9 +138,9 @@ TEST(EskfJacobian, BlockSparseCovariancePropagationEqualsDenseProducts) {
     f.topLeftCorner<err::kSize, err::kSize>() = error_transition(x, g, a, 0.005);
     f.block<2, 2>(err::kAt.offset, err::kAt.offset) *= an.phi(0.005);
     AugCov expected = f * p0 * f.transpose();
-    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, kn, tn, an, 0.005);
+    expected.topLeftCorner<err::kSize, err::kSize>() += process_noise(n, hn, kn, tn, an, cn, 0.005);
     AugCov p = p0;
-    propagate_covariance(p, x, g, a, 0.005, n, hn, kn, tn, an);
+    propagate_covariance(p, x, g, a, 0.005, n, hn, kn, tn, an, cn);
     EXPECT_LT((p - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
   }
 }
@@ -230,6 +233,61 @@ TEST(EskfJacobian, HeadingModelIsTheTrueYaw) {
   EXPECT_FALSE(heading_model(up, 0.0, 0.01).ok);
 }
 
+TEST(EskfJacobian, HeadingModelSeesTheYawAtExposure) {
+  // A frame exposed t_cam after its stamp shows the yaw then: h = yaw + t_cam psi', psi' held.
+  std::mt19937_64 rng(37);
+  for (int trial = 0; trial < 10; ++trial) {
+    NominalState x = sample_state(rng);
+    x.t_cam_s = 0.03 * trial;
+    const Eigen::Vector3d w = sample_gyro(rng);
+    const double rate = yaw_rate_radps(x, w);
+    const Linearized<1> lin = heading_model(x, heading_h(x), 0.005, rate);
+    ASSERT_TRUE(lin.ok);
+    EXPECT_NEAR(lin.h(0, err::kTc.offset), rate, 1e-15);
+    expect_jacobian<1>(x, Clones{}, lin.h,
+                       [rate](const NominalState& s, const Clones&) {
+                         return Eigen::Matrix<double, 1, 1>(heading_h(s) + s.t_cam_s * rate);
+                       },
+                       1e-6, "heading at exposure");
+    // psi' is the Euler yaw's rate under the body rate w: q(t + dt) = q Exp(w dt).
+    const double dt = 1e-6;
+    NominalState later = x;
+    later.q_body_to_ned = x.q_body_to_ned * geo::quat_exp(w * dt);
+    EXPECT_NEAR(geo::wrap_pi(heading_h(later) - heading_h(x)) / dt, rate, 1e-5);
+  }
+}
+
+TEST(EskfJacobian, PointingRateIsHowFastTheSeenGroundMoves) {
+  // c = d/dt of L (r_n, r_e) / r_d, r = R e_z, under the body rate w: against a finite difference.
+  std::mt19937_64 rng(41);
+  auto sight = [](const NominalState& s, double lever) {
+    const Eigen::Vector3d r = s.q_body_to_ned * Eigen::Vector3d::UnitZ();
+    return Eigen::Vector2d(lever * r.head<2>() / r.z());
+  };
+  for (int trial = 0; trial < 10; ++trial) {
+    const NominalState x = sample_state(rng);
+    const Eigen::Vector3d w = sample_gyro(rng);
+    const double dt = 1e-6;
+    NominalState later = x;
+    later.q_body_to_ned = x.q_body_to_ned * geo::quat_exp(w * dt);
+    const Eigen::Vector2d numeric = (sight(later, 800.0) - sight(x, 800.0)) / dt;
+    EXPECT_LT((camera_pointing_rate_ne(x, w, 800.0) - numeric).norm(), 1e-3 * std::max(1.0, numeric.norm()));
+  }
+  // The hand case: flying north in a coordinated right turn, banked 30 deg at 800 m, yaw rate 0.189 rad/s
+  // (30 m/s): the camera looks left and its point swings forward at L tan(30 deg) psi' = 87.2 m/s.
+  NominalState turn;
+  const double bank = std::numbers::pi / 6, psi_dot = 9.81 * std::tan(bank) / 30.0;
+  turn.q_body_to_ned = geo::quat_from_euler({bank, 0.0, 0.0});
+  const Eigen::Vector3d w_body = turn.q_body_to_ned.conjugate() * Eigen::Vector3d(0.0, 0.0, psi_dot);
+  const Eigen::Vector2d c = camera_pointing_rate_ne(turn, w_body, 800.0);
+  EXPECT_NEAR(c.x(), 800.0 * std::tan(bank) * psi_dot, 1e-9);
+  EXPECT_NEAR(c.x(), 87.2, 0.1);
+  EXPECT_NEAR(c.y(), 0.0, 1e-9);
+  EXPECT_NEAR(yaw_rate_radps(turn, w_body), psi_dot, 1e-12);
+  // No lever, no ground to look at.
+  EXPECT_TRUE(camera_pointing_rate_ne(turn, w_body, 0.0).isZero());
+}
+
 TEST(EskfJacobian, AttitudeInnovationWrapsAcrossPi) {
   NominalState x;
   x.q_body_to_ned = geo::quat_from_euler({0.0, 0.0, 3.13});
@@ -274,15 +332,18 @@ TEST(EskfJacobian, SatelliteFixModelWithTheCameraTilt) {
   for (double lever : {300.0, 800.0}) {
     NominalState x = sample_state(rng);
     x.b_cam_tilt_rad = Eigen::Vector2d(tilt(rng), tilt(rng));
+    x.t_cam_s = 0.045;
+    const Eigen::Vector2d c(30.0, -12.0);  // the line of sight's ground rate, held
     const double tau = 0.0031;
     const Linearized<2> lin =
-        position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever});
+        position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever}, c);
     expect_jacobian<2>(
         x, Clones{}, lin.h,
-        [tau, lever](const NominalState& s, const Clones&) {
-          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever));
+        [tau, lever, c](const NominalState& s, const Clones&) {
+          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever) +
+                                 s.t_cam_s * (s.v_ned_mps.head<2>() + c));
         },
-        1e-6, "satellite fix with camera tilt");
+        1e-6, "satellite fix with camera tilt and time offset");
     EXPECT_NEAR((lin.h.block<2, 2>(0, err::kCt.offset).norm()), lever * std::sqrt(2.0), 1e-9);
   }
   // The hand case: flying east (yaw 90 deg), the camera pitched up 1 deg at 500 m sees 8.73 m ahead, east.
@@ -314,7 +375,7 @@ TEST(EskfJacobian, SatelliteFixPlacedWithTheFiltersTilt) {
         [tau, lever, x](const NominalState& s, const Clones&) {
           const Eigen::Vector3d d = difference(s, x).segment<3>(err::kTheta.offset);
           return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever) +
-                                 lever * Eigen::Vector2d(d.y(), -d.x()));
+                                 lever * Eigen::Vector2d(d.y(), -d.x()) + s.t_cam_s * s.v_ned_mps.head<2>());
         },
         1e-6, "satellite fix with the filter's tilt");
     // Without the filter's tilt the fix does not see dtheta's north and east components.
@@ -375,7 +436,7 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
     clones[1].t_s = 1.0;
     clones[1].p_ne_m = Eigen::Vector2d(-20.0, 15.0);
     clones[1].camera_lever_m = lever - 12.0;
-    const VoCameraTilt told{lever, 0.3};
+    const VoCameraGeometry told{lever, 0.3};
     const double tau = 0.004, used = -0.01;
     const Linearized<2> lin = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0), Eigen::Matrix2d::Identity(),
                                                     tau, used, told);
@@ -408,6 +469,43 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
   EXPECT_NEAR(seen.y(), 8.727, 0.001);
   // In a straight line (no turn, same height) the shift cancels.
   EXPECT_NEAR(vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, 0.0}).norm(), 0.0, 1e-9);
+}
+
+TEST(EskfJacobian, VoDisplacementModelWithTheCameraTimeOffset) {
+  // Each end shows the ground t_cam after its stamp: D + t_cam (v + c1 - g0), g0 the clone's (held).
+  std::mt19937_64 rng(43);
+  for (double t_cam : {0.0, 0.06}) {
+    NominalState x = sample_state(rng);
+    x.t_cam_s = t_cam;
+    Clones clones{};
+    clones[2].active = true;
+    clones[2].t_s = 1.0;
+    clones[2].p_ne_m = Eigen::Vector2d(-20.0, 15.0);
+    clones[2].seen_ground_rate_ne_mps = Eigen::Vector2d(25.0, 40.0);
+    const VoCameraGeometry camera{0.0, 0.2, Eigen::Vector2d(-8.0, 30.0)};
+    const double tau = 0.004, used = 0.01;
+    const Linearized<2> lin = vo_displacement_model(x, clones, 2, Eigen::Vector2d(8.0, 1.0),
+                                                    Eigen::Matrix2d::Identity(), tau, used, camera);
+    ASSERT_TRUE(lin.ok);
+    expect_jacobian<2>(
+        x, clones, lin.h,
+        [tau, used, camera](const NominalState& s, const Clones& c) {
+          return vo_displacement_h(s, c, 2, tau, used, camera);
+        },
+        1e-6, "vo with camera time offset");
+    const Eigen::Vector2d change = x.v_ned_mps.head<2>() + camera.pointing_rate1_ne_mps - clones[2].seen_ground_rate_ne_mps;
+    EXPECT_NEAR((lin.h.block<2, 1>(0, err::kTc.offset).norm()), x.k_vo * change.norm(), 1e-9);
+  }
+  // On a straight leg the seen ground moves alike at both ends and the offset cancels.
+  NominalState x;
+  x.v_ned_mps = Eigen::Vector3d(30.0, 5.0, 0.0);
+  x.t_cam_s = 0.05;
+  Clones c{};
+  c[0].active = true;
+  c[0].seen_ground_rate_ne_mps = x.v_ned_mps.head<2>();
+  NominalState on_time = x;
+  on_time.t_cam_s = 0.0;
+  EXPECT_NEAR((vo_displacement_h(x, c, 0, 0.0, 0.0) - vo_displacement_h(on_time, c, 0, 0.0, 0.0)).norm(), 0.0, 1e-12);
 }
 
 TEST(EskfJacobian, CloneCreation) {

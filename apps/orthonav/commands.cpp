@@ -73,6 +73,9 @@ void print_report(const replay::ReplayReport& report) {
                   "autopilot slow roll/pitch error (filter, at the end): roll %+.2f +- %.2f deg, pitch %+.2f +- %.2f deg\n",
                   v.ahrs_tilt_roll_deg, v.ahrs_tilt_roll_sigma_deg, v.ahrs_tilt_pitch_deg, v.ahrs_tilt_pitch_sigma_deg);
     std::cout << tilt;
+    std::snprintf(tilt, sizeof tilt, "camera exposure after its frame stamps (filter, at the end): %+.1f +- %.1f ms\n",
+                  v.camera_time_offset_ms, v.camera_time_offset_sigma_ms);
+    std::cout << tilt;
   }
   if (report.fixes) {
     const auto& f = *report.fixes;

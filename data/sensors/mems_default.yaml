@@ -23,3 +23,5 @@ camera:
   scale_random_walk_percent_per_rts: 0.03      # and how fast it wanders (0.5 % in 5 min)
   tilt_initial_sigma_deg: 0.49847              # the camera's tilt off its configured mount, per axis (after calibration)
   tilt_random_walk_deg_per_rts: 0.020054       # and how fast it (with the autopilot attitude's slow error) wanders
+  time_offset_initial_sigma_ms: 50             # exposure minus frame timestamp, beyond the camera config's time_offset_s (0: taken as exact)
+  time_offset_random_walk_ms_per_rts: 0.1      # and how fast it wanders

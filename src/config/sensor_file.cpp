@@ -45,7 +45,9 @@ const std::map<std::string, Section>& layout() {
        {{"scale_initial_sigma_percent", {[](SensorDatasheet& s) -> double& { return s.vo_scale.initial_sigma; }, 0.01, 0.05, 20.0}},
         {"scale_random_walk_percent_per_rts", {[](SensorDatasheet& s) -> double& { return s.vo_scale.random_walk_per_rts; }, 0.01, 0.0, 1.0}},
         {"tilt_initial_sigma_deg", {[](SensorDatasheet& s) -> double& { return s.camera_tilt.initial_sigma_rad; }, kDeg, 0.001, 10.0}},
-        {"tilt_random_walk_deg_per_rts", {[](SensorDatasheet& s) -> double& { return s.camera_tilt.random_walk_rad_per_rts; }, kDeg, 0.0, 1.0}}}},
+        {"tilt_random_walk_deg_per_rts", {[](SensorDatasheet& s) -> double& { return s.camera_tilt.random_walk_rad_per_rts; }, kDeg, 0.0, 1.0}},
+        {"time_offset_initial_sigma_ms", {[](SensorDatasheet& s) -> double& { return s.camera_time.initial_sigma_s; }, 1e-3, 0.0, 500.0}},
+        {"time_offset_random_walk_ms_per_rts", {[](SensorDatasheet& s) -> double& { return s.camera_time.random_walk_s_per_rts; }, 1e-3, 0.0, 10.0}}}},
   };
   return l;
 }

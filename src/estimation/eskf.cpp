@@ -122,6 +122,7 @@ void Eskf::initialize(const InitialFix& fix) {
   // The AHRS tilt error starts in its stationary distribution (also after a restart: it forgets in
   // tau, shorter than a reboot plus re-alignment is worth keeping it for).
   d.segment<2>(err::kAt.offset).setConstant(config_.ahrs_tilt.sigma_rad * config_.ahrs_tilt.sigma_rad);
+  d(err::kTc.offset) = config_.camera_time.initial_sigma_s * config_.camera_time.initial_sigma_s;
   core_.p = d.asDiagonal();
   AidSourceStatus& s = core_.aid[static_cast<int>(AidKind::kStartupFix)];
   aid_on_received(s, fix.t_s);
@@ -144,6 +145,10 @@ void Eskf::initialize(const InitialFix& fix) {
 
 double Eskf::ahrs_yaw_bias_sigma_rad() const {
   return std::sqrt(std::max(0.0, core_.p(err::kBy.offset, err::kBy.offset)));
+}
+
+double Eskf::camera_time_offset_sigma_s() const {
+  return std::sqrt(std::max(0.0, core_.p(err::kTc.offset, err::kTc.offset)));
 }
 
 double Eskf::vo_scale_sigma() const { return std::sqrt(std::max(0.0, core_.p(err::kK.offset, err::kK.offset))); }

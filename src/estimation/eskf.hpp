@@ -93,6 +93,13 @@ struct EskfConfig {
   VoScaleNoise vo_scale;
   CameraTiltNoise camera_tilt;
   AhrsTiltNoise ahrs_tilt;
+  CameraTimeNoise camera_time;
+  // VO's model carries the camera tilt's shift through turns (eskf_measurements.hpp, VoCameraGeometry).
+  // Off by default: on the simulated held-out flights, where the camera is 0-80 ms after its
+  // timestamp, VO through turns pulled the camera-pitch estimate by about 0.009 deg per ms of that
+  // offset at 800 m while the filter had no time-offset state, and the NAIP flights lost accuracy
+  // (docs/vision.md, session 15).
+  bool vo_camera_tilt = false;
   GapNoise gap;
   double max_imu_step_s = 0.05;      // longer IMU gaps are bridged at constant velocity (GapNoise)
   double imu_wait_s = 0.5;           // a measurement this far ahead of the IMU drives the clock itself
@@ -190,15 +197,17 @@ class Eskf {
   // VO: ground-plane displacement p_ne(t1) - p_ne(t0), rotated into NED with the AHRS yaw minus
   // heading_offset_rad (the heading bias the caller corrected; the model is eskf_measurements.hpp's).
   // t0 should be a time given to mark_frame (or fuse_vo creates the clone while t0 is in the history).
-  // camera_lever1_m: the camera's height above the ground at t1; with the clone's, the camera tilt's
-  // shift between the two frames enters the model (0: left out).
+  // camera_lever1_m: the camera's height above the ground at t1, the lever of its pointing rate (the
+  // time offset's term) and, with the clone's and vo_camera_tilt, of the camera tilt's shift between
+  // the two frames (0: both left out).
   FusionOutcome fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_ne_m, const Eigen::Matrix2d& cov_ne_m2,
                         double heading_offset_rad = 0.0, double camera_lever1_m = 0.0);
   FusionOutcome fuse_hint(double t_s, const geo::LatLon& position, double sigma_h_m);
   // The true heading (yaw, rad) at a keyframe time, measured by the satellite matcher.
   FusionOutcome fuse_heading(double t_s, double yaw_rad, double sigma_rad);
   // Clones the position at a camera-frame time (start of a later VO interval), with the nominal yaw
-  // and camera_lever_m (the camera's height above the ground; 0: VO from this frame has no tilt term).
+  // and camera_lever_m (the camera's height above the ground; 0: VO from this frame has no tilt term
+  // and no pointing rate).
   FusionOutcome mark_frame(double t_s, double camera_lever_m = 0.0);
   void set_matching_throttled(bool throttled);
 
@@ -218,6 +227,9 @@ class Eskf {
   // The autopilot's slow roll/pitch error (reported minus true) and its 1-sigma per axis, rad.
   Eigen::Vector2d ahrs_tilt_rad() const { return core_.x.b_ahrs_tilt_rad; }
   Eigen::Vector2d ahrs_tilt_sigma_rad() const;
+  // The camera's exposure time minus its frame timestamp and its 1-sigma, s.
+  double camera_time_offset_s() const { return core_.x.t_cam_s; }
+  double camera_time_offset_sigma_s() const;
   // The 1-sigma of the filter's roll/pitch error that the AHRS tilt error does not explain (the
   // larger axis), rad: the part that differs from frame to frame, where the common part cancels
   // in a VO displacement (the conditional covariance of dtheta_{n,e} given db_ahrs_tilt).
@@ -253,6 +265,10 @@ class Eskf {
     double t_s = 0.0;
     int64_t epoch = -1;
     ImuRecord imu;  // the sample at this epoch, held until the next
+    // The gyro averaged over the last CameraTimeNoise::rate_smoothing_s (the camera pointing rate's
+    // body rate: one sample's noise would bias the time offset toward 0); has_smoothed_gyro: begun.
+    Vector3d smoothed_gyro_radps = Vector3d::Zero();
+    bool has_smoothed_gyro = false;
     bool aligned = false;
     bool numerical_ok = true;
     NominalState x;
@@ -287,6 +303,8 @@ class Eskf {
   FusionOutcome on_position_rejected(Core& c, const MeasurementRecord& r, AidKind kind, const Eigen::Vector2d& z,
                                      const Eigen::Vector2d& y, double tau, bool first);
   FusionOutcome apply_vo(Core& c, const MeasurementRecord& r);
+  // The body rate for the camera's pointing rate: the smoothed gyro less its bias (zero before any).
+  static Vector3d smoothed_body_rate_radps(const Core& c);
   void apply_clone(Core& c, const MeasurementRecord& r) const;
   template <int M>
   FusionOutcome kalman_update(Core& c, AidKind kind, const Eigen::Matrix<double, M, 1>& y,

@@ -80,6 +80,7 @@ void Eskf::repair_covariance(Core& c) const {
     d(err::kK.offset) = config_.vo_scale.initial_sigma * config_.vo_scale.initial_sigma;
     d.segment<2>(err::kCt.offset).setConstant(config_.camera_tilt.initial_sigma_rad * config_.camera_tilt.initial_sigma_rad);
     d.segment<2>(err::kAt.offset).setConstant(config_.ahrs_tilt.sigma_rad * config_.ahrs_tilt.sigma_rad);
+    d(err::kTc.offset) = config_.camera_time.initial_sigma_s * config_.camera_time.initial_sigma_s;
     c.p = d.asDiagonal();
     for (CloneSlot& s : c.clones) s.active = false;
     repaired = true;
@@ -104,6 +105,10 @@ void Eskf::repair_covariance(Core& c) const {
     }
   }
   if (repaired) ++c.n_cov_repairs;
+}
+
+Vector3d Eskf::smoothed_body_rate_radps(const Core& c) {
+  return c.has_smoothed_gyro ? Vector3d(c.smoothed_gyro_radps - c.x.b_gyro_radps) : Vector3d::Zero();
 }
 
 Eigen::Vector2d Eskf::to_ne(const Core& c, double lat_deg, double lon_deg) const {
@@ -184,7 +189,8 @@ FusionOutcome Eskf::apply_altitude(Core& c, const MeasurementRecord& r) {
 FusionOutcome Eskf::apply_heading(Core& c, const MeasurementRecord& r, bool first) {
   const HeadingAidConfig& a = config_.heading;
   AidSourceStatus& s = c.aid[static_cast<int>(AidKind::kHeading)];
-  const Linearized<1> lin = heading_model(c.x, r.z(0), std::sqrt(r.r(0, 0)));
+  const Linearized<1> lin =
+      heading_model(c.x, r.z(0), std::sqrt(r.r(0, 0)), yaw_rate_radps(c.x, smoothed_body_rate_radps(c)));
   if (!c.aligned || !lin.ok) {
     aid_on_received(s, r.t_s);
     aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kRejectedModel);
@@ -231,8 +237,10 @@ FusionOutcome Eskf::apply_vo(Core& c, const MeasurementRecord& r) {
     return FusionOutcome::kRejectedNoClone;
   }
   const Eigen::Vector2d z = r.z.head<2>();
-  const VoCameraTilt tilt{r.lever_m, geo::wrap_pi(heading_h(c.x) - c.clones[slot].yaw_rad)};
-  const Linearized<2> lin = vo_displacement_model(c.x, c.clones, slot, z, r.r, r.t_s - c.t_s, r.z(2), tilt);
+  const VoCameraGeometry camera{config_.vo_camera_tilt ? r.lever_m : 0.0,
+                                geo::wrap_pi(heading_h(c.x) - c.clones[slot].yaw_rad),
+                                camera_pointing_rate_ne(c.x, smoothed_body_rate_radps(c), r.lever_m)};
+  const Linearized<2> lin = vo_displacement_model(c.x, c.clones, slot, z, r.r, r.t_s - c.t_s, r.z(2), camera);
   FusionOutcome o =
       kalman_update<2>(c, AidKind::kVisualOdometry, lin.y, lin.h, lin.r, z, r.t_s, config_.vo.aid.gate_enabled);
   if (o == FusionOutcome::kRejectedGate) aid_on_outcome(s, config_.vo.aid, r.t_s, o);
@@ -265,6 +273,8 @@ void Eskf::apply_clone(Core& c, const MeasurementRecord& r) const {
   c.clones[slot].p_ne_m = position_ne_h(c.x, tau);
   c.clones[slot].yaw_rad = heading_h(c.x);
   c.clones[slot].camera_lever_m = r.lever_m;
+  c.clones[slot].seen_ground_rate_ne_mps =
+      c.x.v_ned_mps.head<2>() + camera_pointing_rate_ne(c.x, smoothed_body_rate_radps(c), r.lever_m);
 }
 
 FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind kind, bool first) {
@@ -272,7 +282,8 @@ FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind 
   const Eigen::Vector2d z = geodetic ? to_ne(c, r.z(0), r.z(1)) : Eigen::Vector2d(r.z.head<2>());
   const double tau = r.t_s - c.t_s;
   const double lever_m = kind == AidKind::kSatellite ? r.lever_m : 0.0;
-  Linearized<2> lin = position_ne_model(c.x, z, r.r, tau, {lever_m, r.tilt_from_filter});
+  const Vector2d pointing_rate = camera_pointing_rate_ne(c.x, smoothed_body_rate_radps(c), lever_m);
+  Linearized<2> lin = position_ne_model(c.x, z, r.r, tau, {lever_m, r.tilt_from_filter}, pointing_rate);
   const double floor_m = kind == AidKind::kSatellite ? config_.sat.floor_sigma_m : 0.0;
   if (floor_m > 0.0) {
     for (int i = 0; i < 2; ++i) {
@@ -297,8 +308,12 @@ FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind 
     return o;
   }
   if (o != FusionOutcome::kRejectedGate) return o;
-  // A re-anchor puts the aircraft where the fix says, less the camera tilt's shift.
-  return on_position_rejected(c, r, kind, z - camera_tilt_shift_ne(c.x, lever_m), lin.y, tau, first);
+  // A re-anchor puts the aircraft where the fix says, less the camera tilt's and time offset's shifts.
+  const Vector2d camera_shift =
+      lever_m > 0.0 ? Vector2d(camera_tilt_shift_ne(c.x, lever_m) +
+                               c.x.t_cam_s * (c.x.v_ned_mps.head<2>() + pointing_rate))
+                    : Vector2d::Zero();
+  return on_position_rejected(c, r, kind, z - camera_shift, lin.y, tau, first);
 }
 
 }  // namespace orthonav::estimation::eskf

@@ -40,17 +40,23 @@ void Eskf::step(Core& c, const ImuRecord& next) const {
     if (c.aligned && c.imu.has_sample && dt <= config_.max_imu_step_s) {
       // Covariance first: F is evaluated at the state before the step.
       propagate_covariance(c.p, c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt, config_.imu, config_.heading_bias,
-                           config_.vo_scale, config_.camera_tilt, config_.ahrs_tilt);
+                           config_.vo_scale, config_.camera_tilt, config_.ahrs_tilt, config_.camera_time);
       c.x = propagate_nominal(c.x, c.imu.gyro_radps, c.imu.accel_mps2, dt);
     } else {
       c.x = propagate_gap_nominal(c.x, dt);
       propagate_gap_covariance(c.p, dt, config_.gap, config_.heading_bias, config_.vo_scale, config_.camera_tilt,
-                               config_.ahrs_tilt);
+                               config_.ahrs_tilt, config_.camera_time);
     }
     decay_ahrs_tilt(c.x, config_.ahrs_tilt, dt);
   }
   c.t_s = next.t_s;
   c.imu = next;
+  if (next.has_sample) {
+    const double tau = config_.camera_time.rate_smoothing_s;
+    const double alpha = c.has_smoothed_gyro && tau > 0.0 && dt > 0.0 ? 1.0 - std::exp(-dt / tau) : 1.0;
+    c.smoothed_gyro_radps += alpha * (next.gyro_radps - c.smoothed_gyro_radps);
+    c.has_smoothed_gyro = true;
+  }
   for (int k = 0; k < kAidCount; ++k) aid_check_timeout(c.aid[k], aid_config(static_cast<AidKind>(k)), c.t_s);
 }
 

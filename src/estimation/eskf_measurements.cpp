@@ -39,12 +39,31 @@ Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, cons
 
 double heading_h(const NominalState& x) { return geo::euler_from_quat(x.q_body_to_ned).yaw; }
 
-Linearized<1> heading_model(const NominalState& x, double z_yaw_rad, double sigma_rad, double max_pitch_rad) {
+Vector2d camera_pointing_rate_ne(const NominalState& x, const Vector3d& rate_body_radps, double lever_m) {
+  // At the middle of [t, t + t_cam]: the mean rate over the offset, to second order.
+  const Eigen::Matrix3d r =
+      (x.q_body_to_ned * geo::quat_exp(0.5 * x.t_cam_s * rate_body_radps)).normalized().toRotationMatrix();
+  const Vector3d ray = r.col(2);
+  const Vector3d ray_rate = r * Vector3d(rate_body_radps.y(), -rate_body_radps.x(), 0.0);  // R (w x e_z)
+  if (!(ray.z() > 0.1) || !(lever_m > 0.0)) return Vector2d::Zero();  // looking at the horizon: no ground
+  return lever_m * (ray_rate.head<2>() / ray.z() - ray.head<2>() * ray_rate.z() / (ray.z() * ray.z()));
+}
+
+double yaw_rate_radps(const NominalState& x, const Vector3d& rate_body_radps) {
+  const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+  const double c = std::cos(e.pitch);
+  if (!(std::abs(c) > 1e-3)) return 0.0;
+  return (rate_body_radps.y() * std::sin(e.roll) + rate_body_radps.z() * std::cos(e.roll)) / c;
+}
+
+Linearized<1> heading_model(const NominalState& x, double z_yaw_rad, double sigma_rad, double yaw_rate_radps,
+                            double max_pitch_rad) {
   Linearized<1> out;
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
   if (std::abs(e.pitch) > max_pitch_rad) return out;
-  out.y(0) = geo::wrap_pi(z_yaw_rad - e.yaw);
+  out.y(0) = geo::wrap_pi(z_yaw_rad - e.yaw - x.t_cam_s * yaw_rate_radps);
   out.h.block<1, 3>(0, err::kTheta.offset) = euler_to_global_rotation(e).inverse().row(2);
+  out.h(0, err::kTc.offset) = yaw_rate_radps;
   out.r(0, 0) = sigma_rad * sigma_rad;
   out.ok = true;
   return out;
@@ -92,9 +111,15 @@ Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
 }
 
 // The VO tilt term's G1 - G0 at the current yaw (zero when either end has no lever).
-Eigen::Matrix2d vo_tilt_jacobian(double yaw_rad, const CloneSlot& clone, const VoCameraTilt& tilt) {
-  if (!(tilt.lever1_m > 0.0) || !(clone.camera_lever_m > 0.0)) return Eigen::Matrix2d::Zero();
-  return camera_tilt_jacobian(yaw_rad, tilt.lever1_m) - camera_tilt_jacobian(yaw_rad - tilt.turn_rad, clone.camera_lever_m);
+Eigen::Matrix2d vo_tilt_jacobian(double yaw_rad, const CloneSlot& clone, const VoCameraGeometry& camera) {
+  if (!(camera.lever1_m > 0.0) || !(clone.camera_lever_m > 0.0)) return Eigen::Matrix2d::Zero();
+  return camera_tilt_jacobian(yaw_rad, camera.lever1_m) -
+         camera_tilt_jacobian(yaw_rad - camera.turn_rad, clone.camera_lever_m);
+}
+
+// The VO time-offset term's v + c1 - g0: how much faster the seen ground moves at t1 than at t0.
+Vector2d vo_seen_rate_change(const NominalState& x, const CloneSlot& clone, const VoCameraGeometry& camera) {
+  return x.v_ned_mps.head<2>() + camera.pointing_rate1_ne_mps - clone.seen_ground_rate_ne_mps;
 }
 
 }  // namespace
@@ -104,13 +129,17 @@ Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m) {
 }
 
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
-                                double tau_s, const CameraPointing& pointing) {
+                                double tau_s, const CameraPointing& pointing, const Vector2d& pointing_rate_ne_mps) {
   Linearized<2> out;
   out.y = z_ne_m - position_ne_h(x, tau_s);
   out.h.block<2, 2>(0, err::kP.offset) = Eigen::Matrix2d::Identity();
   out.h.block<2, 2>(0, err::kV.offset) = tau_s * Eigen::Matrix2d::Identity();
   const double lever = pointing.lever_m;
   if (lever > 0.0) {
+    const Vector2d seen_rate = x.v_ned_mps.head<2>() + pointing_rate_ne_mps;
+    out.y -= x.t_cam_s * seen_rate;
+    out.h.block<2, 2>(0, err::kV.offset) += x.t_cam_s * Eigen::Matrix2d::Identity();
+    out.h.block<2, 1>(0, err::kTc.offset) = seen_rate;
     const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
     const Eigen::Matrix2d hb = camera_tilt_jacobian(e.yaw, lever);
     const Vector2d shift = hb * x.b_cam_tilt_rad;
@@ -127,28 +156,32 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
 }
 
 Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot, double tau1_s,
-                           double heading_offset_used_rad, const VoCameraTilt& tilt) {
+                           double heading_offset_used_rad, const VoCameraGeometry& camera) {
   const double a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
-  const Vector2d seen = position_ne_h(x, tau1_s) - clones[slot].p_ne_m +
-                        vo_tilt_jacobian(heading_h(x), clones[slot], tilt) * x.b_cam_tilt_rad;
+  const CloneSlot& clone = clones[slot];
+  const Vector2d seen = position_ne_h(x, tau1_s) - clone.p_ne_m +
+                        vo_tilt_jacobian(heading_h(x), clone, camera) * x.b_cam_tilt_rad +
+                        x.t_cam_s * vo_seen_rate_change(x, clone, camera);
   return x.k_vo * rot_ne(a) * seen;
 }
 
 Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones, int slot, const Vector2d& z_ne_m,
                                     const Eigen::Matrix2d& r_ne_m2, double tau1_s, double heading_offset_used_rad,
-                                    const VoCameraTilt& tilt) {
+                                    const VoCameraGeometry& camera) {
   Linearized<2> out;
   if (slot < 0 || slot >= kMaxClones || !clones[slot].active) return out;
-  out.y = z_ne_m - vo_displacement_h(x, clones, slot, tau1_s, heading_offset_used_rad, tilt);
+  out.y = z_ne_m - vo_displacement_h(x, clones, slot, tau1_s, heading_offset_used_rad, camera);
   const double k = x.k_vo, a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
   const Eigen::Matrix2d r = rot_ne(a);
   Eigen::Matrix2d dr;  // d Rz / da
   dr << -std::sin(a), -std::cos(a), std::cos(a), -std::sin(a);
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
-  const Eigen::Matrix2d g = vo_tilt_jacobian(e.yaw, clones[slot], tilt);
-  const Vector2d d = position_ne_h(x, tau1_s) - clones[slot].p_ne_m + g * x.b_cam_tilt_rad;
+  const Eigen::Matrix2d g = vo_tilt_jacobian(e.yaw, clones[slot], camera);
+  const Vector2d rate_change = vo_seen_rate_change(x, clones[slot], camera);
+  const Vector2d d = position_ne_h(x, tau1_s) - clones[slot].p_ne_m + g * x.b_cam_tilt_rad + x.t_cam_s * rate_change;
   out.h.block<2, 2>(0, err::kP.offset) = k * r;
-  out.h.block<2, 2>(0, err::kV.offset) = k * tau1_s * r;
+  out.h.block<2, 2>(0, err::kV.offset) = k * (tau1_s + x.t_cam_s) * r;
+  out.h.block<2, 1>(0, err::kTc.offset) = k * r * rate_change;
   out.h.block<2, 2>(0, clone_slice(slot).offset) = -k * r;
   out.h.block<2, 1>(0, err::kBy.offset) = k * dr * d;
   out.h.block<2, 1>(0, err::kK.offset) = r * d;

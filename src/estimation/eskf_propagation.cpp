@@ -67,7 +67,8 @@ ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, 
 }
 
 ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const VoScaleNoise& scale,
-                     const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt, double dt_s) {
+                     const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt, const CameraTimeNoise& time,
+                     double dt_s) {
   const double qa = n.accel_noise_density_mps2_per_rthz * n.accel_noise_density_mps2_per_rthz;
   const double qg = n.gyro_noise_density_radps_per_rthz * n.gyro_noise_density_radps_per_rthz;
   const double qba = n.accel_bias_random_walk_mps2_per_rts * n.accel_bias_random_walk_mps2_per_rts;
@@ -87,17 +88,18 @@ ErrCov process_noise(const ImuNoise& n, const HeadingBiasNoise& heading, const V
   q.block<2, 2>(err::kCt.offset, err::kCt.offset) =
       tilt.random_walk_rad_per_rts * tilt.random_walk_rad_per_rts * dt_s * Eigen::Matrix2d::Identity();
   q.block<2, 2>(err::kAt.offset, err::kAt.offset) = ahrs_tilt.step_variance(dt_s) * Eigen::Matrix2d::Identity();
+  q(err::kTc.offset, err::kTc.offset) = time.random_walk_s_per_rts * time.random_walk_s_per_rts * dt_s;
   return q;
 }
 
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
                           const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
                           const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt,
-                          const AhrsTiltNoise& ahrs_tilt) {
+                          const AhrsTiltNoise& ahrs_tilt, const CameraTimeNoise& time) {
   constexpr int n = kAugSize;
   constexpr int P = err::kP.offset, V = err::kV.offset, T = err::kTheta.offset, A = err::kBa.offset,
                 G = err::kBg.offset, Y = err::kBy.offset, K = err::kK.offset, C = err::kCt.offset,
-                H = err::kAt.offset;
+                H = err::kAt.offset, D = err::kTc.offset;
   const double phi = ahrs_tilt.phi(dt_s);
   const TransitionBlocks b = transition_blocks(x, gyro_meas_radps, accel_meas_mps2, dt_s);
   const double h = 0.5 * dt_s * dt_s;
@@ -115,6 +117,7 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   m.middleRows<1>(K) = p.middleRows<1>(K);
   m.middleRows<2>(C) = p.middleRows<2>(C);
   m.middleRows<2>(H) = phi * p.middleRows<2>(H);
+  m.middleRows<1>(D) = p.middleRows<1>(D);
 
   // Columns of the filter block: P_xx = M_xx * F^T.
   const auto mx = m.leftCols<err::kSize>();
@@ -130,7 +133,8 @@ void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro
   pxx.middleCols<1>(K) = mx.middleCols<1>(K);
   pxx.middleCols<2>(C) = mx.middleCols<2>(C);
   pxx.middleCols<2>(H) = phi * mx.middleCols<2>(H);
-  pxx += process_noise(noise, heading, scale, tilt, ahrs_tilt, dt_s);
+  pxx.middleCols<1>(D) = mx.middleCols<1>(D);
+  pxx += process_noise(noise, heading, scale, tilt, ahrs_tilt, time, dt_s);
 
   p.topLeftCorner<err::kSize, err::kSize>() = 0.5 * (pxx + pxx.transpose());
   constexpr int nc = n - err::kSize;
@@ -145,7 +149,8 @@ NominalState propagate_gap_nominal(const NominalState& x, double dt_s) {
 }
 
 void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading,
-                              const VoScaleNoise& scale, const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt) {
+                              const VoScaleNoise& scale, const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt,
+                              const CameraTimeNoise& time) {
   // F: dp' = dp + dt dv, the AHRS tilt decays (everything else held); Q: unknown acceleration and
   // rotation rate held over dt.
   AugCov f = AugCov::Identity();
@@ -166,6 +171,7 @@ void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, con
   for (int i = 0; i < err::kCt.size; ++i)
     p(err::kCt.offset + i, err::kCt.offset + i) += tilt.random_walk_rad_per_rts * tilt.random_walk_rad_per_rts * dt_s;
   for (int i = 0; i < err::kAt.size; ++i) p(err::kAt.offset + i, err::kAt.offset + i) += ahrs_tilt.step_variance(dt_s);
+  p(err::kTc.offset, err::kTc.offset) += time.random_walk_s_per_rts * time.random_walk_s_per_rts * dt_s;
   symmetrize(p);
 }
 

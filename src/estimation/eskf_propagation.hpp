@@ -51,6 +51,21 @@ struct CameraTiltNoise {
   double random_walk_rad_per_rts = 3.5e-4;  // 0.02 deg/sqrt(s): 0.15 deg in a minute
 };
 
+// The camera's exposure time minus its frame timestamp, as a random walk around the camera config's
+// time_offset_s (which the frame times already include). Unmeasured, a frame's stamp can be tens of
+// milliseconds off its exposure (driver queueing, rolling readout, clock offset between the camera and
+// the companion's clock); it wanders with exposure time and load. initial_sigma_s = 0 pins it at 0
+// (the config's offset taken as exact).
+struct CameraTimeNoise {
+  double initial_sigma_s = 0.05;          // 50 ms: a judgment value for an unmeasured camera pipeline
+  double random_walk_s_per_rts = 1.0e-4;  // 0.1 ms/sqrt(s): 3 ms in 15 min
+  // The body rate behind the camera's pointing rate is the gyro averaged over this (first order):
+  // a single sample's noise (vibration included) in the pointing rate biases the offset toward 0, the
+  // errors-in-variables effect (measured: 5 % short at 100 ms on the test flights with single samples,
+  // 0.1 % of MEMS noise density). A fixed wing's rates change over seconds; judgment value.
+  double rate_smoothing_s = 0.05;
+};
+
 // The autopilot's slow roll/pitch error (its reported angles minus the true ones), as a first-order
 // Gauss-Markov process per axis: an AHRS without GPS velocity mistakes sustained acceleration (turns,
 // climbs) for gravity and corrects it back over tens of seconds. Its white part is
@@ -82,25 +97,26 @@ NominalState propagate_nominal(const NominalState& x, const Vector3d& gyro_meas_
 //   dv' = dv        -      dt [R f]x dtheta -      dt R db_a
 //   dtheta' = dtheta - dt R J_l(w dt) db_g          (global error: no rotation of dtheta itself)
 //   db_a' = db_a,  db_g' = db_g,  db_yaw' = db_yaw,  dk' = dk,  db_tilt' = db_tilt,
-//   db_ahrs_tilt' = phi db_ahrs_tilt                  (AhrsTiltNoise::phi)
+//   db_ahrs_tilt' = phi db_ahrs_tilt                  (AhrsTiltNoise::phi),  dt_cam' = dt_cam
 ErrCov error_transition(const NominalState& x, const Vector3d& gyro_meas_radps, const Vector3d& accel_meas_mps2,
                         double dt_s);
 
 // Discrete process noise Q of one step: the accelerometer's sample noise n_a^2/dt held over dt
 // enters v by dt and p by dt^2/2 (Qvv = n_a^2 dt, Qpv = n_a^2 dt^2/2, Qpp = n_a^2 dt^3/4), the
 // gyro's enters dtheta by dt (Qθθ = n_g^2 dt), bias random walks add n_b^2 dt (Sola §5.4.3), the
-// heading bias's, the VO scale's and the camera tilt's random walks likewise; the AHRS tilt's
-// Gauss-Markov step adds sigma^2 (1 - phi^2).
+// heading bias's, the VO scale's, the camera tilt's and the camera time offset's random walks
+// likewise; the AHRS tilt's Gauss-Markov step adds sigma^2 (1 - phi^2).
 ErrCov process_noise(const ImuNoise& noise, const HeadingBiasNoise& heading, const VoScaleNoise& scale,
-                     const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt, double dt_s);
+                     const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt, const CameraTimeNoise& time,
+                     double dt_s);
 
-// P <- F P F^T + Q on the 21x21 filter block and P_xc <- F P_xc on the clone cross-covariance
+// P <- F P F^T + Q on the 22x22 filter block and P_xc <- F P_xc on the clone cross-covariance
 // (clones do not move); block-sparse, no allocation. Equals the dense products exactly
 // (tested), at about a quarter of the cost.
 void propagate_covariance(AugCov& p, const NominalState& x, const Vector3d& gyro_meas_radps,
                           const Vector3d& accel_meas_mps2, double dt_s, const ImuNoise& noise,
                           const HeadingBiasNoise& heading, const VoScaleNoise& scale, const CameraTiltNoise& tilt,
-                          const AhrsTiltNoise& ahrs_tilt);
+                          const AhrsTiltNoise& ahrs_tilt, const CameraTimeNoise& time);
 
 // The AHRS tilt error's expected value over dt: b' = phi b (applied after either nominal step).
 void decay_ahrs_tilt(NominalState& x, const AhrsTiltNoise& ahrs_tilt, double dt_s);
@@ -108,7 +124,8 @@ void decay_ahrs_tilt(NominalState& x, const AhrsTiltNoise& ahrs_tilt, double dt_
 // Bridging a gap of dt without IMU: constant velocity, attitude held, GapNoise added.
 NominalState propagate_gap_nominal(const NominalState& x, double dt_s);
 void propagate_gap_covariance(AugCov& p, double dt_s, const GapNoise& noise, const HeadingBiasNoise& heading,
-                              const VoScaleNoise& scale, const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt);
+                              const VoScaleNoise& scale, const CameraTiltNoise& tilt, const AhrsTiltNoise& ahrs_tilt,
+                              const CameraTimeNoise& time);
 
 // Keeps P symmetric (mirrors the average of the two triangles).
 void symmetrize(AugCov& p);

@@ -20,6 +20,7 @@ NominalVector to_vector(const NominalState& x) {
   v(nominal::kK.offset) = x.k_vo;
   v.segment<2>(nominal::kCt.offset) = x.b_cam_tilt_rad;
   v.segment<2>(nominal::kAt.offset) = x.b_ahrs_tilt_rad;
+  v(nominal::kTc.offset) = x.t_cam_s;
   return v;
 }
 
@@ -36,6 +37,7 @@ NominalState from_vector(const NominalVector& v) {
   x.k_vo = v(nominal::kK.offset);
   x.b_cam_tilt_rad = v.segment<2>(nominal::kCt.offset);
   x.b_ahrs_tilt_rad = v.segment<2>(nominal::kAt.offset);
+  x.t_cam_s = v(nominal::kTc.offset);
   return x;
 }
 
@@ -51,6 +53,7 @@ NominalState inject(const NominalState& x, const ErrVector& dx) {
   y.k_vo = x.k_vo + dx(err::kK.offset);
   y.b_cam_tilt_rad = x.b_cam_tilt_rad + dx.segment<2>(err::kCt.offset);
   y.b_ahrs_tilt_rad = x.b_ahrs_tilt_rad + dx.segment<2>(err::kAt.offset);
+  y.t_cam_s = x.t_cam_s + dx(err::kTc.offset);
   return y;
 }
 
@@ -65,6 +68,7 @@ ErrVector difference(const NominalState& a, const NominalState& b) {
   d(err::kK.offset) = a.k_vo - b.k_vo;
   d.segment<2>(err::kCt.offset) = a.b_cam_tilt_rad - b.b_cam_tilt_rad;
   d.segment<2>(err::kAt.offset) = a.b_ahrs_tilt_rad - b.b_ahrs_tilt_rad;
+  d(err::kTc.offset) = a.t_cam_s - b.t_cam_s;
   return d;
 }
 

@@ -1,4 +1,4 @@
-// The error-state Kalman filter's state layout: the 22-element nominal state, the 21-element error
+// The error-state Kalman filter's state layout: the 23-element nominal state, the 22-element error
 // state and the VO position clones that extend it. The ONE source of truth for every index used by
 // propagation, measurement models, the history buffer and the tests.
 //
@@ -23,7 +23,7 @@ struct Slice {
   constexpr int end() const { return offset + size; }
 };
 
-// ---- Nominal state (22) --------------------------------------------------------------------
+// ---- Nominal state (23) --------------------------------------------------------------------
 // index  element           frame / unit
 //  0..2  p_ned_m           position in the local NED frame anchored at the start-up fix, m
 //  3..5  v_ned_mps         velocity in NED, m/s
@@ -41,6 +41,10 @@ struct Slice {
 //                          ones, rad (a Gauss-Markov process: AHRS tilt error without GPS velocity, e.g.
 //                          after turns); observed through the gravity a wrong tilt leaks into the
 //                          velocity that VO and fixes see, and the camera lever of each fix
+// 22     t_cam_s           the camera's exposure time minus its frame timestamp, s (clock offset, driver
+//                          and exposure latency the camera config did not remove); observed by fixes
+//                          taken while the seen ground moves fast (in a turn at 800 m it moves 4x faster
+//                          than the aircraft: eskf_measurements.hpp, camera_pointing_rate_ne)
 namespace nominal {
 inline constexpr Slice kP{0, 3};
 inline constexpr Slice kV{3, 3};
@@ -51,14 +55,16 @@ inline constexpr Slice kBy{16, 1};
 inline constexpr Slice kK{17, 1};
 inline constexpr Slice kCt{18, 2};
 inline constexpr Slice kAt{20, 2};
-inline constexpr int kSize = 22;
+inline constexpr Slice kTc{22, 1};
+inline constexpr int kSize = 23;
 static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kQ.offset && kQ.end() == kBa.offset &&
                   kBa.end() == kBg.offset && kBg.end() == kBy.offset && kBy.end() == kK.offset &&
-                  kK.end() == kCt.offset && kCt.end() == kAt.offset && kAt.end() == kSize,
-              "nominal slices must tile the 22-element state");
+                  kK.end() == kCt.offset && kCt.end() == kAt.offset && kAt.end() == kTc.offset &&
+                  kTc.end() == kSize,
+              "nominal slices must tile the 23-element state");
 }  // namespace nominal
 
-// ---- Error state (21) ----------------------------------------------------------------------
+// ---- Error state (22) ----------------------------------------------------------------------
 // index  element           frame / unit
 //  0..2  dp_ned_m          position error, NED, m
 //  3..5  dv_ned_mps        velocity error, NED, m/s
@@ -69,6 +75,7 @@ static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kQ.offset &
 // 16     dk_vo             VO scale error, dimensionless (a random walk)
 // 17..18 db_cam_tilt_rad   camera tilt error about body x, y, rad (a random walk)
 // 19..20 db_ahrs_tilt_rad  AHRS roll/pitch-error error, rad (first-order Gauss-Markov)
+// 21     dt_cam_s          camera time-offset error, s (a random walk)
 namespace err {
 inline constexpr Slice kP{0, 3};
 inline constexpr Slice kV{3, 3};
@@ -79,22 +86,23 @@ inline constexpr Slice kBy{15, 1};
 inline constexpr Slice kK{16, 1};
 inline constexpr Slice kCt{17, 2};
 inline constexpr Slice kAt{19, 2};
-inline constexpr int kSize = 21;
+inline constexpr Slice kTc{21, 1};
+inline constexpr int kSize = 22;
 static_assert(kP.offset == 0 && kP.end() == kV.offset && kV.end() == kTheta.offset &&
                   kTheta.end() == kBa.offset && kBa.end() == kBg.offset && kBg.end() == kBy.offset &&
                   kBy.end() == kK.offset && kK.end() == kCt.offset && kCt.end() == kAt.offset &&
-                  kAt.end() == kSize,
-              "error slices must tile the 21-element error state");
+                  kAt.end() == kTc.offset && kTc.end() == kSize,
+              "error slices must tile the 22-element error state");
 static_assert(kSize == nominal::kSize - 1, "the quaternion's 4 parameters carry 3 degrees of freedom");
 }  // namespace err
 
 // ---- VO clones (stochastic cloning) -----------------------------------------------------------
 // A clone is a copy of the horizontal position p_ne(t0) at a camera-frame time t0, kept in the
 // covariance with its correlations so a VO displacement p_ne(t1) - p_ne(t0) can be fused exactly.
-// Clone k occupies augmented indices 21 + 2k .. 21 + 2k + 1 (north, east; NED metres).
+// Clone k occupies augmented indices 22 + 2k .. 22 + 2k + 1 (north, east; NED metres).
 inline constexpr int kMaxClones = 4;
 inline constexpr int kCloneDim = 2;
-inline constexpr int kAugSize = err::kSize + kMaxClones * kCloneDim;  // 29
+inline constexpr int kAugSize = err::kSize + kMaxClones * kCloneDim;  // 30
 constexpr Slice clone_slice(int k) { return {err::kSize + kCloneDim * k, kCloneDim}; }
 static_assert(clone_slice(kMaxClones - 1).end() == kAugSize, "clone slots must end the augmented state");
 
@@ -116,6 +124,7 @@ struct NominalState {
   double k_vo = 1.0;
   Eigen::Vector2d b_cam_tilt_rad = Eigen::Vector2d::Zero();  // (about body x, about body y)
   Eigen::Vector2d b_ahrs_tilt_rad = Eigen::Vector2d::Zero();  // (roll, pitch)
+  double t_cam_s = 0.0;
 };
 
 struct CloneSlot {
@@ -127,13 +136,17 @@ struct CloneSlot {
   // not given, that VO has no tilt term.
   double yaw_rad = 0.0;
   double camera_lever_m = 0.0;
+  // How fast the ground the camera saw then was moving (velocity plus pointing rate, held at the
+  // clone's nominal): a camera time offset moves both ends of a VO interval by it (eskf_measurements.hpp).
+  Vector2d seen_ground_rate_ne_mps = Vector2d::Zero();
 };
 using Clones = std::array<CloneSlot, kMaxClones>;
 
 NominalVector to_vector(const NominalState& x);
 NominalState from_vector(const NominalVector& v);  // normalises the quaternion
 
-// x (+) dx: p += dp, v += dv, q = Exp(dtheta) (x) q, biases (and the heading bias, VO scale, camera tilt, AHRS tilt) += d.
+// x (+) dx: p += dp, v += dv, q = Exp(dtheta) (x) q, biases (and the heading bias, VO scale, camera tilt,
+// AHRS tilt, camera time offset) += d.
 NominalState inject(const NominalState& x, const ErrVector& dx);
 // a (-) b: the error that takes b to a (inverse of inject, exact for the rotation part).
 ErrVector difference(const NominalState& a, const NominalState& b);

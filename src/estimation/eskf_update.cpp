@@ -60,7 +60,11 @@ void inject_correction(NominalState& x, Clones& clones, AugCov& p, const AugVect
   x = inject(x, dx.head<err::kSize>());
   shift_clone_yaws(clones, geo::wrap_pi(geo::euler_from_quat(x.q_body_to_ned).yaw - yaw_before));
   for (int k = 0; k < kMaxClones; ++k) {
-    if (clones[k].active) clones[k].p_ne_m += dx.segment<kCloneDim>(clone_slice(k).offset);
+    if (!clones[k].active) continue;
+    clones[k].p_ne_m += dx.segment<kCloneDim>(clone_slice(k).offset);
+    // A velocity correction now is (to first order) one at the clone's frame too: its seen-ground rate
+    // follows, so a VO interval's rate change stays what the IMU says it is, not the correction.
+    clones[k].seen_ground_rate_ne_mps += dx.segment<2>(err::kV.offset);
   }
   const Eigen::Matrix3d g = Eigen::Matrix3d::Identity() + 0.5 * skew(dx.segment<3>(err::kTheta.offset));
   constexpr int T = err::kTheta.offset;

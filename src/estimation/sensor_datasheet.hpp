@@ -1,5 +1,5 @@
 // The sensor datasheet the filter assumes: IMU noise densities and bias behaviour, the autopilot's
-// attitude and heading-bias accuracy, the baro's, and how well the nav camera's scale and mount are known. The filter uses these values only, never what a
+// attitude and heading-bias accuracy, the baro's, and how well the nav camera's scale, mount and timing are known. The filter uses these values only, never what a
 // flight's truth could teach it; another airframe or IMU needs another datasheet, not a rebuild
 // (config/sensor_file.hpp reads one from YAML).
 #pragma once
@@ -16,6 +16,7 @@ struct SensorDatasheet {
   eskf::VoScaleNoise vo_scale;
   eskf::CameraTiltNoise camera_tilt;
   eskf::AhrsTiltNoise ahrs_tilt;
+  eskf::CameraTimeNoise camera_time;
 };
 
 // Puts the datasheet into a filter configuration (the rest of it unchanged).
@@ -27,6 +28,7 @@ inline void apply(const SensorDatasheet& s, eskf::EskfConfig& e) {
   e.vo_scale = s.vo_scale;
   e.camera_tilt = s.camera_tilt;
   e.ahrs_tilt = s.ahrs_tilt;
+  e.camera_time = s.camera_time;
 }
 
 }  // namespace orthonav::estimation

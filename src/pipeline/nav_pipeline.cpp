@@ -129,12 +129,12 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
   ++stats_.frames;
   // Fixes "in flight" on the worker land first: they belong to earlier frames.
   deliver_due_fixes(frame.t_s);
-  // The camera's height above the ground here is the lever of its tilt's shift in VO (0: unknown).
+  // The camera's height above the ground here: the lever of its tilt and its pointing rate in VO's
+  // model (0: unknown).
   const auto nadir = filter_.estimate_at(frame.t_s).position;
   const double height_m = attitude_ && altitude_ ? height_agl_m(geo::LatLon{nadir.lat_deg, nadir.lon_deg}) : 0.0;
   const double lever_m = std::isfinite(height_m) && height_m > 0.0 ? height_m : 0.0;
-  const double vo_lever_m = config_.vo_camera_tilt ? lever_m : 0.0;
-  filter_.on_camera_frame(frame.t_s, vo_lever_m);
+  filter_.on_camera_frame(frame.t_s, lever_m);
 
   bool vo_lost = true;
   double cell_coverage = 1.0;  // unknown without VO: the matcher decides
@@ -161,7 +161,7 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
       stats_.vo_reacquired += vo.reacquired;
       // The bias used at t1 stands for the pair's: it changes by far less than its sigma per frame.
       const double offset = config_.correct_heading ? heading_offset_rad() : 0.0;
-      const auto outcome = filter_.on_vo({vo.t0_s, vo.t1_s, vo.displacement_ne_m, vo.cov_ne_m2, offset, vo_lever_m});
+      const auto outcome = filter_.on_vo({vo.t0_s, vo.t1_s, vo.displacement_ne_m, vo.cov_ne_m2, offset, lever_m});
       accepted(outcome) ? ++stats_.vo_fused : ++stats_.vo_rejected;
     }
     reloc_.on_vo(frame.t_s, vo.tracking_lost);

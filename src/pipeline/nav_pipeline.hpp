@@ -81,12 +81,6 @@ struct PipelineConfig {
   // a 0.3 deg AHRS sample error shifts the ground 4 m, the filter's is several times smaller), when
   // it has the attitude sample's time; false: the AHRS sample as reported.
   bool filter_tilt = true;
-  // VO's model carries the camera tilt's shift through turns (eskf_measurements.hpp, VoCameraTilt).
-  // Off by default: on the simulated held-out flights, where the camera is 0-80 ms after its
-  // timestamp and the filter does not know it, VO through turns pulled the camera-pitch estimate by
-  // about 0.009 deg per ms of that offset at 800 m (0.5 deg at 55 ms, with no mount error at all), and
-  // the NAIP flights lost accuracy (docs/vision.md, session 15). A camera-time-offset state comes first.
-  bool vo_camera_tilt = false;
   // A search that keeps failing may fail because the heading is further off than the filter
   // believes (compass-only heading after a start without GPS, magnetic interference: 5-10 deg is
   // common): once it has failed reloc.failures_to_request keyframes in a row, and no matcher
@@ -207,6 +201,8 @@ class NavPipeline final : public Navigator {
   Eigen::Vector2d camera_tilt_sigma_rad() const { return filter_.filter().camera_tilt_sigma_rad(); }
   Eigen::Vector2d ahrs_tilt_rad() const { return filter_.filter().ahrs_tilt_rad(); }
   Eigen::Vector2d ahrs_tilt_sigma_rad() const { return filter_.filter().ahrs_tilt_sigma_rad(); }
+  double camera_time_offset_s() const { return filter_.filter().camera_time_offset_s(); }
+  double camera_time_offset_sigma_s() const { return filter_.filter().camera_time_offset_sigma_s(); }
   const estimation::EskfEstimator& filter() const { return filter_; }
   // Matches submitted or running (async) / waiting for delivery (in line).
   std::size_t matches_in_flight() const;

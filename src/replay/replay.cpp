@@ -323,6 +323,8 @@ ReplayReport replay_dataset(const std::filesystem::path& dataset_dir, const std:
     const Eigen::Vector2d ahrs_sigma = nav->ahrs_tilt_sigma_rad() * (180.0 / std::numbers::pi);
     report.vo->ahrs_tilt_roll_deg = ahrs.x(), report.vo->ahrs_tilt_pitch_deg = ahrs.y();
     report.vo->ahrs_tilt_roll_sigma_deg = ahrs_sigma.x(), report.vo->ahrs_tilt_pitch_sigma_deg = ahrs_sigma.y();
+    report.vo->camera_time_offset_ms = 1e3 * nav->camera_time_offset_s();
+    report.vo->camera_time_offset_sigma_ms = 1e3 * nav->camera_time_offset_sigma_s();
   }
 
   // Truth is read only now, after the estimator is done with the flight.

@@ -79,6 +79,7 @@ struct VoSummary {
   // The filter's estimate of the autopilot's slow roll/pitch error (reported minus true) at the end, deg.
   double ahrs_tilt_roll_deg = 0.0, ahrs_tilt_pitch_deg = 0.0;
   double ahrs_tilt_roll_sigma_deg = 0.0, ahrs_tilt_pitch_sigma_deg = 0.0;
+  double camera_time_offset_ms = 0.0, camera_time_offset_sigma_ms = 0.0;  // exposure minus frame stamp
 };
 
 struct ReplayReport {

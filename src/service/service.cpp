@@ -833,6 +833,8 @@ void Service::after_step(double now) {
                         {"ahrs_tilt_deg", {pipeline_->ahrs_tilt_rad().x() * kDeg, pipeline_->ahrs_tilt_rad().y() * kDeg}},
                         {"ahrs_tilt_sigma_deg", {pipeline_->ahrs_tilt_sigma_rad().x() * kDeg,
                                                  pipeline_->ahrs_tilt_sigma_rad().y() * kDeg}},
+                        {"camera_time_offset_ms", pipeline_->camera_time_offset_s() * 1e3},
+                        {"camera_time_offset_sigma_ms", pipeline_->camera_time_offset_sigma_s() * 1e3},
                         {"fixes_fused", st.fixes_fused},
                         {"fixes_rejected", st.fixes_rejected},
                         {"relocalization_requests", st.relocalization_requests},

@@ -1,0 +1,120 @@
+// The camera's time offset as an ESKF state: a frame exposed t_cam after its stamp, placed with the
+// attitude at the stamp, shows the ground where the camera looked t_cam later. In a turn at 800 m that
+// point swings forward three times faster than the aircraft flies, so the fixes lean ahead like a pitch
+// tilt would, but only in turns. Over seeded runs the filter learns the offset and a mount tilt
+// together, its NEES stays in band, and the position is better than with the offset taken as zero.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <random>
+
+#include "eskf_test_support.hpp"
+#include "estimation/chi_square.hpp"
+
+using namespace eskf_test;
+
+namespace {
+
+constexpr double kHeightM = 800.0;  // the NAIP evaluation flights' height above ground
+
+struct TimeRun {
+  RunResult r;
+  double t_cam_s = 0.0, t_cam_sigma_s = 0.0;
+  Eigen::Vector2d tilt = Eigen::Vector2d::Zero(), tilt_sigma = Eigen::Vector2d::Zero();
+};
+
+// A 120 s flight with a 90 and a 180 deg turn in wind: VO every frame, a satellite fix every 3 s
+// (3 m per axis, 0.5 s late) and a matcher heading with each, all from a camera 800 m above the
+// ground, tilted by tilt_true and exposed t_cam_true after each frame's stamp.
+TimeRun fly(uint64_t seed, double t_cam_true, const Eigen::Vector2d& tilt_true, const EskfConfig& config) {
+  static const Flight f = generate(mixed(120.0));
+  FilterRun fr(f, seed, config);
+  RunOptions o = vo_and_fixes_from_height(kHeightM);
+  o.vo_camera_height_m = kHeightM;
+  o.camera_tilt_rad = tilt_true;
+  o.camera_time_offset_s = t_cam_true;
+  o.heading_every_s = 3.0;
+  TimeRun out;
+  out.r = fr(o);
+  out.t_cam_s = fr.filter.camera_time_offset_s();
+  out.t_cam_sigma_s = fr.filter.camera_time_offset_sigma_s();
+  out.tilt = fr.filter.camera_tilt_rad();
+  out.tilt_sigma = fr.filter.camera_tilt_sigma_rad();
+  return out;
+}
+
+// VO's model with the tilt's shift through turns (the world's VO comes from the tilted camera).
+EskfConfig with_vo_tilt(EskfConfig c) {
+  c.vo_camera_tilt = true;
+  return c;
+}
+
+EskfConfig offset_pinned() {
+  EskfConfig c = matched_config();
+  c.camera_time.initial_sigma_s = 0.0;  // the camera config's offset believed exact
+  c.camera_time.random_walk_s_per_rts = 0.0;
+  return c;
+}
+
+}  // namespace
+
+TEST(EskfCameraTime, ALateCameraIsLearnedBesideAPitchedMount) {
+  // GIVEN a camera exposed 60 ms after its stamps (1.2 sigma of the datasheet's prior) and pitched up
+  // 0.5 deg off its mount: on straight legs both put the fixes ahead (7 m and 1.8 m), in the turns the
+  // offset adds up to 2.6 m more, the line of sight's swing
+  const double t_true = 0.060;
+  const Eigen::Vector2d tilt_true(0.0, 0.5 * kDeg);
+  constexpr int kRuns = 4;
+  int inside = 0, better = 0;
+  double rms_learned = 0.0, rms_pinned = 0.0, pitch_err_learned = 0.0, pitch_err_pinned = 0.0;
+  for (int run = 0; run < kRuns; ++run) {
+    const TimeRun learned = fly(400 + run, t_true, tilt_true, with_vo_tilt(matched_config()));
+    const TimeRun pinned = fly(400 + run, t_true, tilt_true, with_vo_tilt(offset_pinned()));
+    inside += std::abs(learned.t_cam_s - t_true) < 3.0 * learned.t_cam_sigma_s;
+    const double a = rms_error_after(learned.r, 60.0), b = rms_error_after(pinned.r, 60.0);
+    rms_learned += a / kRuns, rms_pinned += b / kRuns;
+    better += a < b;
+    pitch_err_learned += std::abs(learned.tilt.y() - tilt_true.y()) / kRuns;
+    pitch_err_pinned += std::abs(pinned.tilt.y() - tilt_true.y()) / kRuns;
+    std::printf("[camera time] run %d: offset %.1f +- %.1f ms (true %.0f); pitch tilt %.2f deg (offset pinned: %.2f; "
+                "true %.2f); position RMS after 60 s %.2f m (pinned %.2f m)\n",
+                run, 1e3 * learned.t_cam_s, 1e3 * learned.t_cam_sigma_s, 1e3 * t_true, learned.tilt.y() / kDeg,
+                pinned.tilt.y() / kDeg, tilt_true.y() / kDeg, a, b);
+  }
+  std::printf("[camera time] over %d runs: position RMS %.2f m learned, %.2f m pinned; mean pitch-tilt error %.2f deg "
+              "learned, %.2f deg pinned\n",
+              kRuns, rms_learned, rms_pinned, pitch_err_learned / kDeg, pitch_err_pinned / kDeg);
+  // THEN the offset is learned to within 3 sigma in every run...
+  EXPECT_EQ(inside, kRuns);
+  // ...the pitch tilt no longer carries the offset's lean...
+  EXPECT_LT(pitch_err_learned, 0.5 * pitch_err_pinned);
+  // ...and the position is better than with the offset taken as zero, on average and in most runs
+  EXPECT_LT(rms_learned, rms_pinned);
+  EXPECT_GE(better, kRuns - 1);
+}
+
+TEST(EskfCameraTime, NeesOfTheOffsetIsInsideItsBand) {
+  // GIVEN 60 runs whose camera offset is held (the filter told so: no random walk), the mount exact,
+  // and the offsets spread over the filter's own prior by its quantiles, alternately late and early
+  // (a random draw of 60 misses the prior's mean square by 20 % or more one time in ten: seed 17's
+  // drew 1.66 sigma^2, and the NEES of the first, unobserved seconds is that draw)
+  constexpr int kRuns = 60;
+  EskfConfig cfg = matched_config();
+  cfg.camera_time.random_walk_s_per_rts = 0.0;
+  NeesOverRuns nees_t;
+  for (int run = 0; run < kRuns; ++run) {
+    const double z = std::sqrt(chi2_quantile(1, (run / 2 + 0.5) / (kRuns / 2)));
+    const double t_true = (run % 2 ? -1.0 : 1.0) * z * cfg.camera_time.initial_sigma_s;
+    nees_t.add(fly(500 + run, t_true, Eigen::Vector2d::Zero(), cfg).r, err::kTc.offset, err::kTc.size);
+  }
+  // THEN the NEES (1 dof) averaged over runs and epochs lies inside the chi-square 95 % band, and so
+  // does the run average at most epochs (neighbouring epochs are correlated). Measured: mean 1.28 (band
+  // 0.67-1.39), inside at 47 of 60 epochs: somewhat overconfident in the turns, where the run average
+  // reaches 1.5-1.9 (the pointing rate's smoothing lags the rate the offset spans)
+  const auto b = nees_t.band(err::kTc.size);
+  std::printf("[camera time] NEES (%d runs, %d epochs): mean %.2f (band %.2f-%.2f) inside %d/%d\n", kRuns, b.epochs,
+              b.mean, b.lo, b.hi, b.inside, b.epochs);
+  EXPECT_GT(b.mean, b.lo);
+  EXPECT_LT(b.mean, b.hi);
+  EXPECT_GE(b.inside, 0.75 * b.epochs);
+}
