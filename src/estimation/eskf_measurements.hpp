@@ -41,8 +41,9 @@ Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, cons
 // that point moves at
 //   c = L (dr_ne / r_d - r_ne dr_d / r_d^2)                (camera_pointing_rate_ne)
 // taken at the middle of [t, t + t_cam] (R Exp(w t_cam / 2), the body rate held), so t_cam c is the
-// swing's shift to second order (at first order VO's estimate of a 100 ms offset fell 5 % short in
-// the 40 deg banks of the test flights: the swing curves with the turn).
+// swing's shift to second order, from the gyro averaged over CameraTimeNoise::rate_smoothing_s.
+// Known flaw (docs/estimation.md, session 16): VO and the matcher measure the nadir, about which a yaw
+// turns the footprint, so only c's roll/pitch part moves what they see; this model keeps all of c.
 // In a coordinated turn at bank phi and yaw rate psi' it is L tan(phi) psi' forward: 100 m/s at 30 deg,
 // 800 m and 30 m/s, three times the aircraft's own speed, so a 50 ms offset puts a fix 6.5 m ahead.
 // A fix then sees p + t_cam (v + c) (H_t = v + c, H_v += t_cam; c is held at the nominal: its own
