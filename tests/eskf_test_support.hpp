@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cmath>
+#include <complex>
 #include <deque>
 #include <functional>
 #include <numbers>
@@ -178,6 +179,79 @@ inline EskfConfig matched_config() {
   EskfConfig c;
   c.altitude.floor_sigma_m = 0.0;
   return c;
+}
+
+// What a nadir measurement (the matcher's fix, VO's pair) makes of a frame, computed exactly: the
+// frame was exposed at p_cam with the camera along q_cam, but the pipeline puts each ground point on the
+// flat ground (height_m below the camera) with the attitude q_placed, relative to the camera's nadir,
+// and fits a similarity through such points (here a 9 x 9 grid, +-0.3 height round the line of sight).
+// The filter's model of it (nadir_fit_gain, camera_pointing_rate_ne) is first order; this is not.
+struct PlacedFrame {
+  Eigen::Vector3d p_cam_ned_m = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond q_cam = Eigen::Quaterniond::Identity();
+  Eigen::Quaterniond q_placed = Eigen::Quaterniond::Identity();
+  double height_m = 0.0;
+
+  Eigen::Vector2d place(const Eigen::Vector3d& g_ned) const {
+    const Eigen::Vector3d w = q_placed * (q_cam.conjugate() * (g_ned - p_cam_ned_m));
+    return height_m * w.head<2>() / w.z();
+  }
+  std::vector<Eigen::Vector3d> ground_grid() const {
+    const Eigen::Vector3d ray = q_cam * Eigen::Vector3d::UnitZ();
+    const Eigen::Vector3d centre = p_cam_ned_m + height_m / ray.z() * ray;
+    std::vector<Eigen::Vector3d> g;
+    for (int i = -4; i <= 4; ++i)
+      for (int j = -4; j <= 4; ++j) g.push_back(centre + 0.3 * height_m / 4.0 * Eigen::Vector3d(i, j, 0.0));
+    return g;
+  }
+};
+
+// The least-squares similarity b = s R a + t (complex numbers: b = z a + t); where a = 0 lands.
+inline Eigen::Vector2d similarity_origin(const std::vector<Eigen::Vector2d>& a, const std::vector<Eigen::Vector2d>& b) {
+  using C = std::complex<double>;
+  C ma(0, 0), mb(0, 0);
+  for (size_t i = 0; i < a.size(); ++i) ma += C(a[i].x(), a[i].y()), mb += C(b[i].x(), b[i].y());
+  ma /= double(a.size()), mb /= double(b.size());
+  C num(0, 0);
+  double den = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const C da = C(a[i].x(), a[i].y()) - ma, db = C(b[i].x(), b[i].y()) - mb;
+    num += db * std::conj(da), den += std::norm(da);
+  }
+  const C t = mb - num / den * ma;
+  return {t.real(), t.imag()};
+}
+
+// The rotation of that fit, b = s R(angle) a + t: how far the placed frame is turned against the world
+// (the matcher reads it as heading).
+inline double similarity_angle(const std::vector<Eigen::Vector2d>& a, const std::vector<Eigen::Vector2d>& b) {
+  using C = std::complex<double>;
+  C ma(0, 0), mb(0, 0);
+  for (size_t i = 0; i < a.size(); ++i) ma += C(a[i].x(), a[i].y()), mb += C(b[i].x(), b[i].y());
+  ma /= double(a.size()), mb /= double(b.size());
+  C num(0, 0);
+  for (size_t i = 0; i < a.size(); ++i) num += (C(b[i].x(), b[i].y()) - mb) * std::conj(C(a[i].x(), a[i].y()) - ma);
+  return std::arg(num);
+}
+
+inline double fitted_turn_rad(const PlacedFrame& f) {
+  std::vector<Eigen::Vector2d> a, b;
+  for (const Eigen::Vector3d& g : f.ground_grid()) a.push_back(f.place(g)), b.push_back(g.head<2>());
+  return similarity_angle(a, b);
+}
+
+// The matcher's fix: where the frame's placed nadir lands in the world (north, east).
+inline Eigen::Vector2d fitted_nadir_ne(const PlacedFrame& f) {
+  std::vector<Eigen::Vector2d> a, b;
+  for (const Eigen::Vector3d& g : f.ground_grid()) a.push_back(f.place(g)), b.push_back(g.head<2>());
+  return similarity_origin(a, b);
+}
+
+// VO's displacement: where frame 1's placed nadir lands in frame 0's placed coordinates.
+inline Eigen::Vector2d fitted_displacement_ne(const PlacedFrame& f0, const PlacedFrame& f1) {
+  std::vector<Eigen::Vector2d> a, b;
+  for (const Eigen::Vector3d& g : f1.ground_grid()) a.push_back(f1.place(g)), b.push_back(f0.place(g));
+  return similarity_origin(a, b);
 }
 
 struct RunOptions {
@@ -383,24 +457,17 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
   double next_heading = t0.t_s + o.heading_every_s;
   double last_frame = t0.t_s;
   const double vo_lever_m = o.vo_lever_told ? o.vo_camera_height_m : 0.0;
-  // What the tilted camera sees, (b_y, -b_x) x height off nadir in body (forward, right), on (north, east).
-  auto tilt_shift = [&o](double height_m, const Eigen::Quaterniond& q) {
-    const Eigen::Vector2d off_body(o.camera_tilt_rad.y(), -o.camera_tilt_rad.x());
-    return Eigen::Vector2d(height_m * Eigen::Rotation2Dd(geo::euler_from_quat(q).yaw).toRotationMatrix() * off_body);
-  };
-  // What the camera time offset adds to where a frame stamped t, placed with the attitude at t, shows
-  // the aircraft: its motion over the offset and, height_m above the ground, the swing of the line of
-  // sight r = R e_z, which meets the ground at height (r_n, r_e) / r_d off the aircraft.
-  auto late_shift = [&f, &o](double height_m, double t) -> Eigen::Vector2d {
-    if (o.camera_time_offset_s == 0.0) return Eigen::Vector2d::Zero();
-    const Truth stamped = f.at(t), exposed = f.at(t + o.camera_time_offset_s);
-    auto sight = [height_m](const Eigen::Quaterniond& q) {
-      const Eigen::Vector3d r = q * Eigen::Vector3d::UnitZ();
-      return Eigen::Vector2d(height_m * r.head<2>() / r.z());
-    };
-    Eigen::Vector2d s = (exposed.p_ned_m - stamped.p_ned_m).head<2>();
-    if (height_m > 0.0) s += sight(exposed.q) - sight(stamped.q);
-    return s;
+  // The frame stamped t as a nadir measurement sees it (PlacedFrame): exposed camera_time_offset_s
+  // later, from a camera tilted off its mount by camera_tilt_rad, over flat ground height_m below it
+  // then; placed with q_placed (the stamp's attitude, or the filter's).
+  auto placed_frame = [&f, &o, &shift](double height_m, double t, const Eigen::Quaterniond& q_placed) {
+    const Truth exposed = f.at(t + o.camera_time_offset_s);
+    PlacedFrame p;
+    p.p_cam_ned_m = exposed.p_ned_m + shift;
+    p.q_cam = exposed.q * geo::quat_exp(Eigen::Vector3d(o.camera_tilt_rad.x(), o.camera_tilt_rad.y(), 0.0));
+    p.q_placed = q_placed;
+    p.height_m = height_m;
+    return p;
   };
   filter.mark_frame(t0.t_s, vo_lever_m);
   for (size_t k = 0; k < imu.size(); ++k) {
@@ -473,10 +540,16 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
         const double used = o.vo_corrected_by_filter ? filter.ahrs_yaw_bias_rad() : 0.0, a = b_yaw - used;
         Eigen::Matrix2d rot;
         rot << std::cos(a), -std::sin(a), std::sin(a), std::cos(a);
-        Eigen::Vector2d seen = (tr.p_ned_m - f.at(last_frame).p_ned_m).head<2>();
-        if (o.vo_camera_height_m > 0.0)
-          seen += tilt_shift(o.vo_camera_height_m, tr.q) - tilt_shift(o.vo_camera_height_m, f.at(last_frame).q);
-        seen += late_shift(o.vo_camera_height_m, tf) - late_shift(o.vo_camera_height_m, last_frame);
+        Eigen::Vector2d seen;
+        if (o.vo_camera_height_m > 0.0) {
+          // Both frames over the ground height_m below the later one; each placed with its stamp's attitude.
+          const Truth before = f.at(last_frame);
+          PlacedFrame f1 = placed_frame(o.vo_camera_height_m, tf, tr.q), f0 = placed_frame(0.0, last_frame, before.q);
+          f0.height_m = o.vo_camera_height_m + f1.p_cam_ned_m.z() - f0.p_cam_ned_m.z();
+          seen = fitted_displacement_ne(f0, f1);
+        } else {
+          seen = (f.at(tf + o.camera_time_offset_s).p_ned_m - f.at(last_frame + o.camera_time_offset_s).p_ned_m).head<2>();
+        }
         const Eigen::Vector2d d = o.vo_scale * rot * seen + o.vo_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
         const Eigen::Matrix2d r = o.vo_sigma_m * o.vo_sigma_m * Eigen::Matrix2d::Identity();
         if (o.vo_delay_s > 0.0) {
@@ -488,7 +561,9 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
       filter.mark_frame(tf, vo_lever_m);
       if (o.heading_every_s > 0.0 && tf + 1e-9 >= next_heading) {
         next_heading += o.heading_every_s;
-        const double yaw_seen = geo::euler_from_quat(f.at(tf + o.camera_time_offset_s).q).yaw;
+        // The matcher's heading: the stamp's yaw it placed the frame with, plus the turn its fit finds.
+        const double cam_height = o.sat_camera_height_m > 0.0 ? o.sat_camera_height_m : 500.0;
+        const double yaw_seen = geo::euler_from_quat(tr.q).yaw + fitted_turn_rad(placed_frame(cam_height, tf, tr.q));
         filter.fuse_heading(tf, yaw_seen + o.heading_sigma_rad * nd(rng), o.heading_sigma_rad);
       }
       if (o.sat_every_s > 0.0 && tf + 1e-9 >= next_sat) {
@@ -499,13 +574,10 @@ inline RunResult run(const Flight& f, const std::vector<Sample>& imu, Eskf& filt
           s.arrive_s = tf + o.sat_delay_s;
           s.z = (tr.p_ned_m + shift).head<2>() + o.sat_sigma_m * Eigen::Vector2d(nd(rng), nd(rng));
           if (o.sat_camera_height_m > 0.0) {
-            s.z += tilt_shift(o.sat_camera_height_m, tr.q) + late_shift(o.sat_camera_height_m, tf);
-            if (o.sat_tilt_from_filter) {
-              // Placed with the filter's attitude Exp(-dtheta) R_true: the camera truly looks along
-              // e_z + dtheta x e_z of where the frame was placed (the filter is at the frame's epoch).
-              const Eigen::Vector3d d = geo::quat_log(tr.q * filter.state().q_body_to_ned.conjugate());
-              s.z += o.sat_camera_height_m * Eigen::Vector2d(d.y(), -d.x());
-            }
+            // Placed with the stamp's attitude, or the filter's (as the pipeline does with sat_tilt_from_filter:
+            // the filter is at the frame's epoch); the noise-free fix is the fitted nadir.
+            const Eigen::Quaterniond placed = o.sat_tilt_from_filter ? filter.state().q_body_to_ned : tr.q;
+            s.z += fitted_nadir_ne(placed_frame(o.sat_camera_height_m, tf, placed)) - (tr.p_ned_m + shift).head<2>();
           }
           s.r = o.sat_sigma_m * o.sat_sigma_m * Eigen::Matrix2d::Identity();
           if (!o.sat_hook || o.sat_hook(tf, s.z, s.r)) {

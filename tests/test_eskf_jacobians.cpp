@@ -225,12 +225,35 @@ TEST(EskfJacobian, HeadingModelIsTheTrueYaw) {
     EXPECT_EQ(lin.h(0, err::kBy.offset), 0.0);  // the matcher's yaw is not the AHRS's
     EXPECT_NEAR(lin.r(0, 0), 0.005 * 0.005, 1e-15);
     expect_jacobian<1>(x, Clones{}, lin.h,
-                       [](const NominalState& s, const Clones&) { return Eigen::Matrix<double, 1, 1>(heading_h(s)); },
+                       [](const NominalState& s, const Clones&) {
+                         return Eigen::Matrix<double, 1, 1>(heading_h(s) + camera_tilt_yaw_rad(s));
+                       },
                        1e-6, "heading");
   }
   NominalState up;
   up.q_body_to_ned = geo::quat_from_euler({0.0, 1.5, 0.0});
   EXPECT_FALSE(heading_model(up, 0.0, 0.01).ok);
+  // Banked 30 deg, a camera pitched up 1 deg off its mount is turned 0.5 deg about the vertical, and the
+  // perspective of its banked footprint takes half of that back: the matcher's heading reads 0.25 deg more.
+  NominalState banked;
+  banked.q_body_to_ned = geo::quat_from_euler({30.0 * kDeg, 0.0, 0.0});
+  banked.b_cam_tilt_rad = Eigen::Vector2d(0.0, 1.0 * kDeg);
+  EXPECT_NEAR(camera_tilt_yaw_rad(banked), 0.25 * kDeg, 1e-9);
+  // Against the exact fit, at several banks, headings and tilts; level it reads none of it.
+  for (double bank_deg : {0.0, 20.0, 35.0})
+    for (double yaw_deg : {0.0, 100.0})
+      for (const Eigen::Vector2d& b : {Eigen::Vector2d(0.01, 0.0), Eigen::Vector2d(0.0, 0.01)}) {
+        NominalState x;
+        x.q_body_to_ned = geo::quat_from_euler({bank_deg * kDeg, 2.0 * kDeg, yaw_deg * kDeg});
+        x.b_cam_tilt_rad = b;
+        PlacedFrame f;
+        f.q_placed = x.q_body_to_ned;
+        f.q_cam = x.q_body_to_ned * geo::quat_exp(Eigen::Vector3d(b.x(), b.y(), 0.0));
+        f.height_m = 800.0;
+        EXPECT_NEAR(fitted_turn_rad(f), camera_tilt_yaw_rad(x), 0.03 * kDeg) << "bank " << bank_deg << " yaw " << yaw_deg;
+      }
+  banked.q_body_to_ned = Eigen::Quaterniond::Identity();
+  EXPECT_NEAR(camera_tilt_yaw_rad(banked), 0.0, 1e-12);
 }
 
 TEST(EskfJacobian, HeadingModelSeesTheYawAtExposure) {
@@ -246,7 +269,7 @@ TEST(EskfJacobian, HeadingModelSeesTheYawAtExposure) {
     EXPECT_NEAR(lin.h(0, err::kTc.offset), rate, 1e-15);
     expect_jacobian<1>(x, Clones{}, lin.h,
                        [rate](const NominalState& s, const Clones&) {
-                         return Eigen::Matrix<double, 1, 1>(heading_h(s) + s.t_cam_s * rate);
+                         return Eigen::Matrix<double, 1, 1>(heading_h(s) + s.t_cam_s * rate + camera_tilt_yaw_rad(s));
                        },
                        1e-6, "heading at exposure");
     // psi' is the Euler yaw's rate under the body rate w: q(t + dt) = q Exp(w dt).
@@ -257,33 +280,77 @@ TEST(EskfJacobian, HeadingModelSeesTheYawAtExposure) {
   }
 }
 
-TEST(EskfJacobian, PointingRateIsHowFastTheSeenGroundMoves) {
-  // c = d/dt of L (r_n, r_e) / r_d, r = R e_z, under the body rate w: against a finite difference.
+TEST(EskfJacobian, NadirFitGainIsWhereASimilarityFitPutsTheNadir) {
+  // A camera turned by a small rotation off the attitude its frame is placed with: the exact similarity
+  // fit (the test world's, eskf_test_support.hpp) moves the nadir by W L (e_e, -e_n), W = nadir_fit_gain.
+  const double lever = 800.0;
+  for (double bank_deg : {0.0, 15.0, 30.0, 40.0})
+    for (double pitch_deg : {0.0, 4.0})
+      for (double yaw_deg : {0.0, 60.0, 135.0})
+        for (const Eigen::Vector3d& e_ned : {Eigen::Vector3d(0.005, 0.0, 0.0), Eigen::Vector3d(0.0, 0.005, 0.0),
+                                             Eigen::Vector3d(0.003, -0.004, 0.01)}) {
+          NominalState x;
+          x.q_body_to_ned = geo::quat_from_euler({bank_deg * kDeg, pitch_deg * kDeg, yaw_deg * kDeg});
+          PlacedFrame f;
+          f.q_placed = x.q_body_to_ned;
+          f.q_cam = geo::quat_exp(e_ned) * x.q_body_to_ned;
+          f.height_m = lever;
+          const Eigen::Vector2d exact = fitted_nadir_ne(f);
+          const Eigen::Vector2d model = nadir_fit_gain(x, lever) * lever * Eigen::Vector2d(e_ned.y(), -e_ned.x());
+          // The points' spread (+-0.3 L) adds 4-6 % (a variance term the model leaves out); the level
+          // model would be off by up to 36 %.
+          EXPECT_LT((exact - model).norm(), 0.07 * model.norm() + 0.02)
+              << "bank " << bank_deg << " pitch " << pitch_deg << " yaw " << yaw_deg << ": exact " << exact.transpose()
+              << ", model " << model.transpose();
+        }
+  // The hand case: banked 30 deg, the fit sees a roll error across the wing at 1 - tan^2/2 = 0.833 of the
+  // level shift, a pitch error along the track at 1 + tan^2/2 = 1.167 (not 1/cos^2 = 1.33, the line of
+  // sight's own sensitivity).
+  NominalState bank;
+  bank.q_body_to_ned = geo::quat_from_euler({30.0 * kDeg, 0.0, 0.0});
+  const Eigen::Matrix2d w = nadir_fit_gain(bank, lever);
+  EXPECT_NEAR(w(1, 1), 1.0 - std::pow(std::tan(30.0 * kDeg), 2) / 2.0, 1e-9);
+  EXPECT_NEAR(w(1, 1), 0.8333, 1e-4);
+  EXPECT_NEAR(w(0, 0), 1.1667, 1e-4);
+  EXPECT_NEAR(w(0, 1), 0.0, 1e-12);
+  EXPECT_TRUE(nadir_fit_gain(NominalState{}, lever).isApprox(Eigen::Matrix2d::Identity()));
+  EXPECT_TRUE(nadir_fit_gain(bank, 0.0).isApprox(Eigen::Matrix2d::Identity()));
+}
+
+TEST(EskfJacobian, PointingRateIsHowFastTheFoundNadirMoves) {
+  // c: a frame exposed dt after its stamp but placed with the stamp's attitude shows its nadir dt c off
+  // (the aircraft held still): against the exact fit.
   std::mt19937_64 rng(41);
-  auto sight = [](const NominalState& s, double lever) {
-    const Eigen::Vector3d r = s.q_body_to_ned * Eigen::Vector3d::UnitZ();
-    return Eigen::Vector2d(lever * r.head<2>() / r.z());
-  };
   for (int trial = 0; trial < 10; ++trial) {
-    const NominalState x = sample_state(rng);
+    NominalState x = sample_state(rng);
     const Eigen::Vector3d w = sample_gyro(rng);
-    const double dt = 1e-6;
-    NominalState later = x;
-    later.q_body_to_ned = x.q_body_to_ned * geo::quat_exp(w * dt);
-    const Eigen::Vector2d numeric = (sight(later, 800.0) - sight(x, 800.0)) / dt;
-    EXPECT_LT((camera_pointing_rate_ne(x, w, 800.0) - numeric).norm(), 1e-3 * std::max(1.0, numeric.norm()));
+    const double dt = 0.002;
+    x.t_cam_s = dt;  // c is taken over the middle of the offset
+    PlacedFrame f;
+    f.q_placed = x.q_body_to_ned;
+    f.q_cam = x.q_body_to_ned * geo::quat_exp(w * dt);
+    f.height_m = 800.0;
+    const Eigen::Vector2d exact = fitted_nadir_ne(f) / dt;
+    const Eigen::Vector2d c = camera_pointing_rate_ne(x, w, 800.0);
+    EXPECT_LT((c - exact).norm(), 0.04 * exact.norm() + 0.05) << "c " << c.transpose() << ", exact " << exact.transpose();
   }
-  // The hand case: flying north in a coordinated right turn, banked 30 deg at 800 m, yaw rate 0.189 rad/s
-  // (30 m/s): the camera looks left and its point swings forward at L tan(30 deg) psi' = 87.2 m/s.
+  // The hand cases at 800 m. Flying north in a coordinated right turn, banked 30 deg, yaw rate 0.189 rad/s
+  // (30 m/s): the line of sight's ground point swings forward at L tan(30 deg) psi' = 87 m/s, but that is a
+  // turn about the nadir, which the matcher's and VO's fits take up: the nadir they find does not move.
   NominalState turn;
   const double bank = std::numbers::pi / 6, psi_dot = 9.81 * std::tan(bank) / 30.0;
   turn.q_body_to_ned = geo::quat_from_euler({bank, 0.0, 0.0});
   const Eigen::Vector3d w_body = turn.q_body_to_ned.conjugate() * Eigen::Vector3d(0.0, 0.0, psi_dot);
-  const Eigen::Vector2d c = camera_pointing_rate_ne(turn, w_body, 800.0);
-  EXPECT_NEAR(c.x(), 800.0 * std::tan(bank) * psi_dot, 1e-9);
-  EXPECT_NEAR(c.x(), 87.2, 0.1);
-  EXPECT_NEAR(c.y(), 0.0, 1e-9);
+  EXPECT_LT(camera_pointing_rate_ne(turn, w_body, 800.0).norm(), 1e-9);
   EXPECT_NEAR(yaw_rate_radps(turn, w_body), psi_dot, 1e-12);
+  // Rolling right at 0.2 rad/s, level: the camera swings left, the nadir found moves 800 x 0.2 = 160 m/s west...
+  const Eigen::Vector2d level = camera_pointing_rate_ne(NominalState{}, Eigen::Vector3d(0.2, 0.0, 0.0), 800.0);
+  EXPECT_NEAR(level.x(), 0.0, 1e-9);
+  EXPECT_NEAR(level.y(), -160.0, 1e-9);
+  // ...and banked 30 deg, 0.833 of that (nadir_fit_gain across the wing): 133 m/s.
+  const Eigen::Vector2d banked = camera_pointing_rate_ne(turn, Eigen::Vector3d(0.2, 0.0, 0.0), 800.0);
+  EXPECT_NEAR(banked.y(), -133.33, 0.01);
+  EXPECT_NEAR(banked.x(), 0.0, 1e-9);
   // No lever, no ground to look at.
   EXPECT_TRUE(camera_pointing_rate_ne(turn, w_body, 0.0).isZero());
 }
@@ -339,12 +406,12 @@ TEST(EskfJacobian, SatelliteFixModelWithTheCameraTilt) {
         position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever}, c);
     expect_jacobian<2>(
         x, Clones{}, lin.h,
-        [tau, lever, c](const NominalState& s, const Clones&) {
-          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever) +
+        [tau, lever, c, gain = nadir_fit_gain(x, lever)](const NominalState& s, const Clones&) {
+          // W held at the nominal, as c is (its change with the attitude is second order).
+          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever, gain) +
                                  s.t_cam_s * (s.v_ned_mps.head<2>() + c));
         },
         1e-6, "satellite fix with camera tilt and time offset");
-    EXPECT_NEAR((lin.h.block<2, 2>(0, err::kCt.offset).norm()), lever * std::sqrt(2.0), 1e-9);
   }
   // The hand case: flying east (yaw 90 deg), the camera pitched up 1 deg at 500 m sees 8.73 m ahead, east.
   NominalState east;
@@ -356,6 +423,35 @@ TEST(EskfJacobian, SatelliteFixModelWithTheCameraTilt) {
   // ...and rolled right 1 deg, it looks left: north when flying east.
   east.b_cam_tilt_rad = Eigen::Vector2d(1.0 * std::numbers::pi / 180.0, 0.0);
   EXPECT_NEAR(camera_tilt_shift_ne(east, 500.0).x(), 8.727, 0.001);
+  // Banked 30 deg flying north: the pitch tilt turns with the wings, 8.727 cos 30 = 7.557 m, and the fit
+  // sees it along the track at 1 + tan^2(30)/2: 8.817 m north; a roll tilt across it at 1 - tan^2(30)/2:
+  // 8.727 x 0.833 = 7.272 m west.
+  NominalState banked;
+  banked.q_body_to_ned = geo::quat_from_euler({30.0 * kDeg, 0.0, 0.0});
+  banked.b_cam_tilt_rad = Eigen::Vector2d(0.0, 1.0 * kDeg);
+  EXPECT_NEAR(camera_tilt_shift_ne(banked, 500.0).x(), 8.817, 0.001);
+  EXPECT_NEAR(camera_tilt_shift_ne(banked, 500.0).y(), 0.0, 1e-9);
+  banked.b_cam_tilt_rad = Eigen::Vector2d(1.0 * kDeg, 0.0);
+  EXPECT_NEAR(camera_tilt_shift_ne(banked, 500.0).y(), -7.272, 0.001);
+}
+
+TEST(EskfJacobian, CameraTiltShiftIsWhatTheFitSees) {
+  // The camera tilted off its mount by b: the exact similarity fit of a frame placed without it
+  // (eskf_test_support.hpp) against camera_tilt_shift_ne, banked, pitched and at several headings.
+  for (double bank_deg : {0.0, 20.0, 35.0})
+    for (double yaw_deg : {0.0, 70.0, 200.0})
+      for (const Eigen::Vector2d& b : {Eigen::Vector2d(0.01, 0.0), Eigen::Vector2d(0.0, 0.01), Eigen::Vector2d(-0.006, 0.008)}) {
+        NominalState x;
+        x.q_body_to_ned = geo::quat_from_euler({bank_deg * kDeg, 3.0 * kDeg, yaw_deg * kDeg});
+        x.b_cam_tilt_rad = b;
+        PlacedFrame f;
+        f.q_placed = x.q_body_to_ned;
+        f.q_cam = x.q_body_to_ned * geo::quat_exp(Eigen::Vector3d(b.x(), b.y(), 0.0));
+        f.height_m = 600.0;
+        const Eigen::Vector2d exact = fitted_nadir_ne(f), model = camera_tilt_shift_ne(x, 600.0);
+        EXPECT_LT((exact - model).norm(), 0.07 * model.norm() + 0.02)
+            << "bank " << bank_deg << " yaw " << yaw_deg << ": exact " << exact.transpose() << ", model " << model.transpose();
+      }
 }
 
 TEST(EskfJacobian, SatelliteFixPlacedWithTheFiltersTilt) {
@@ -372,17 +468,17 @@ TEST(EskfJacobian, SatelliteFixPlacedWithTheFiltersTilt) {
         position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever, true});
     expect_jacobian<2>(
         x, Clones{}, lin.h,
-        [tau, lever, x](const NominalState& s, const Clones&) {
+        [tau, lever, x, gain = nadir_fit_gain(x, lever)](const NominalState& s, const Clones&) {
           const Eigen::Vector3d d = difference(s, x).segment<3>(err::kTheta.offset);
-          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever) +
-                                 lever * Eigen::Vector2d(d.y(), -d.x()) + s.t_cam_s * s.v_ned_mps.head<2>());
+          return Eigen::Vector2d(position_ne_h(s, tau) + camera_tilt_shift_ne(s, lever, gain) +
+                                 gain * lever * Eigen::Vector2d(d.y(), -d.x()) + s.t_cam_s * s.v_ned_mps.head<2>());
         },
         1e-6, "satellite fix with the filter's tilt");
     // Without the filter's tilt the fix does not see dtheta's north and east components.
     const Linearized<2> own =
         position_ne_model(x, Eigen::Vector2d(1.0, 2.0), Eigen::Matrix2d::Identity(), tau, CameraPointing{lever, false});
     EXPECT_NEAR((lin.h.block<2, 2>(0, err::kTheta.offset) - own.h.block<2, 2>(0, err::kTheta.offset)).norm(),
-                lever * std::sqrt(2.0), 1e-9);
+                lever * nadir_fit_gain(x, lever).norm(), 1e-9);
   }
   // The hand case: flying north level, the aircraft truly rolled 1 deg further right than the filter
   // believes; its camera looks 1 deg left, so at 500 m the fix lands 8.73 m west.
@@ -436,7 +532,13 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
     clones[1].t_s = 1.0;
     clones[1].p_ne_m = Eigen::Vector2d(-20.0, 15.0);
     clones[1].camera_lever_m = lever - 12.0;
-    const VoCameraGeometry told{lever, 0.3};
+    NominalState at_clone = x;  // the clone's frame: 0.3 rad of heading earlier, less banked
+    const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
+    at_clone.q_body_to_ned = geo::quat_from_euler({0.5 * e.roll, e.pitch, e.yaw - 0.3});
+    clones[1].tilt_jacobian_body = vo_clone_tilt_jacobian(at_clone, lever - 12.0);
+    const VoCameraGeometry told{lever, 0.3, Eigen::Vector2d::Zero(), 0.0, nadir_fit_gain(x, lever),
+                                vo_clone_nadir_gain(x, lever, lever - 12.0, position_ne_h(x, 0.004) - clones[1].p_ne_m),
+                                camera_tilt_yaw_row(x)};
     const double tau = 0.004, used = -0.01;
     const Linearized<2> lin = vo_displacement_model(x, clones, 1, Eigen::Vector2d(8.0, 1.0), Eigen::Matrix2d::Identity(),
                                                     tau, used, told);
@@ -464,6 +566,9 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
   Clones c{};
   c[0].active = true;
   c[0].camera_lever_m = 500.0;
+  NominalState north = east;
+  north.q_body_to_ned = Eigen::Quaterniond::Identity();
+  c[0].tilt_jacobian_body = vo_clone_tilt_jacobian(north, 500.0);
   const Eigen::Vector2d seen = vo_displacement_h(east, c, 0, 0.0, 0.0, {500.0, std::numbers::pi / 2});
   EXPECT_NEAR(seen.x(), -8.727, 0.001);
   EXPECT_NEAR(seen.y(), 8.727, 0.001);
@@ -472,7 +577,8 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTiltInATurn) {
 }
 
 TEST(EskfJacobian, VoDisplacementModelWithTheCameraTimeOffset) {
-  // Each end shows the ground t_cam after its stamp: D + t_cam (v + c1 - g0), g0 the clone's (held).
+  // Each end shows the ground t_cam after its stamp: (I - t_cam psi' rot90) D + t_cam (v + c1 - g0), g0 the
+  // clone's (held).
   std::mt19937_64 rng(43);
   for (double t_cam : {0.0, 0.06}) {
     NominalState x = sample_state(rng);
@@ -482,7 +588,7 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTimeOffset) {
     clones[2].t_s = 1.0;
     clones[2].p_ne_m = Eigen::Vector2d(-20.0, 15.0);
     clones[2].seen_ground_rate_ne_mps = Eigen::Vector2d(25.0, 40.0);
-    const VoCameraGeometry camera{0.0, 0.2, Eigen::Vector2d(-8.0, 30.0)};
+    const VoCameraGeometry camera{0.0, 0.2, Eigen::Vector2d(-8.0, 30.0), 0.15};
     const double tau = 0.004, used = 0.01;
     const Linearized<2> lin = vo_displacement_model(x, clones, 2, Eigen::Vector2d(8.0, 1.0),
                                                     Eigen::Matrix2d::Identity(), tau, used, camera);
@@ -494,7 +600,9 @@ TEST(EskfJacobian, VoDisplacementModelWithTheCameraTimeOffset) {
         },
         1e-6, "vo with camera time offset");
     const Eigen::Vector2d change = x.v_ned_mps.head<2>() + camera.pointing_rate1_ne_mps - clones[2].seen_ground_rate_ne_mps;
-    EXPECT_NEAR((lin.h.block<2, 1>(0, err::kTc.offset).norm()), x.k_vo * change.norm(), 1e-9);
+    const Eigen::Vector2d d = position_ne_h(x, tau) - clones[2].p_ne_m;
+    const Eigen::Vector2d turned = change - 0.15 * Eigen::Vector2d(-d.y(), d.x());  // the late yaw's rotation
+    EXPECT_NEAR((lin.h.block<2, 1>(0, err::kTc.offset).norm()), x.k_vo * turned.norm(), 1e-9);
   }
   // On a straight leg the seen ground moves alike at both ends and the offset cancels.
   NominalState x;

@@ -237,9 +237,16 @@ FusionOutcome Eskf::apply_vo(Core& c, const MeasurementRecord& r) {
     return FusionOutcome::kRejectedNoClone;
   }
   const Eigen::Vector2d z = r.z.head<2>();
+  const Vector3d rate = smoothed_body_rate_radps(c);
+  const CloneSlot& clone = c.clones[slot];
   const VoCameraGeometry camera{config_.vo_camera_tilt ? r.lever_m : 0.0,
-                                geo::wrap_pi(heading_h(c.x) - c.clones[slot].yaw_rad),
-                                camera_pointing_rate_ne(c.x, smoothed_body_rate_radps(c), r.lever_m)};
+                                geo::wrap_pi(heading_h(c.x) - clone.yaw_rad),
+                                camera_pointing_rate_ne(c.x, rate, r.lever_m),
+                                yaw_rate_radps(c.x, rate),
+                                nadir_fit_gain(c.x, r.lever_m),
+                                vo_clone_nadir_gain(c.x, r.lever_m, clone.camera_lever_m,
+                                                    position_ne_h(c.x, r.t_s - c.t_s) - clone.p_ne_m),
+                                camera_tilt_yaw_row(c.x)};
   const Linearized<2> lin = vo_displacement_model(c.x, c.clones, slot, z, r.r, r.t_s - c.t_s, r.z(2), camera);
   FusionOutcome o =
       kalman_update<2>(c, AidKind::kVisualOdometry, lin.y, lin.h, lin.r, z, r.t_s, config_.vo.aid.gate_enabled);
@@ -273,6 +280,7 @@ void Eskf::apply_clone(Core& c, const MeasurementRecord& r) const {
   c.clones[slot].p_ne_m = position_ne_h(c.x, tau);
   c.clones[slot].yaw_rad = heading_h(c.x);
   c.clones[slot].camera_lever_m = r.lever_m;
+  c.clones[slot].tilt_jacobian_body = vo_clone_tilt_jacobian(c.x, r.lever_m);
   c.clones[slot].seen_ground_rate_ne_mps =
       c.x.v_ned_mps.head<2>() + camera_pointing_rate_ne(c.x, smoothed_body_rate_radps(c), r.lever_m);
 }

@@ -39,14 +39,29 @@ Linearized<3> attitude_model(const NominalState& x, const geo::EulerRad& z, cons
 
 double heading_h(const NominalState& x) { return geo::euler_from_quat(x.q_body_to_ned).yaw; }
 
+Eigen::Matrix2d nadir_fit_gain(const Vector2d& seen_offset_ne_m, double lever_m) {
+  if (!(lever_m > 0.0)) return Eigen::Matrix2d::Identity();
+  const double n = seen_offset_ne_m.x(), e = seen_offset_ne_m.y();
+  Eigen::Matrix2d reflect;
+  reflect << n * n - e * e, 2.0 * n * e, 2.0 * n * e, e * e - n * n;
+  return Eigen::Matrix2d::Identity() - reflect / (2.0 * lever_m * lever_m);
+}
+
+Eigen::Matrix2d nadir_fit_gain(const NominalState& x, double lever_m) {
+  const Vector3d ray = x.q_body_to_ned * Vector3d::UnitZ();
+  if (!(ray.z() > 0.1) || !(lever_m > 0.0)) return Eigen::Matrix2d::Identity();
+  return nadir_fit_gain(lever_m * ray.head<2>() / ray.z(), lever_m);
+}
+
 Vector2d camera_pointing_rate_ne(const NominalState& x, const Vector3d& rate_body_radps, double lever_m) {
-  // At the middle of [t, t + t_cam]: the mean rate over the offset, to second order.
   const Eigen::Matrix3d r =
       (x.q_body_to_ned * geo::quat_exp(0.5 * x.t_cam_s * rate_body_radps)).normalized().toRotationMatrix();
   const Vector3d ray = r.col(2);
-  const Vector3d ray_rate = r * Vector3d(rate_body_radps.y(), -rate_body_radps.x(), 0.0);  // R (w x e_z)
   if (!(ray.z() > 0.1) || !(lever_m > 0.0)) return Vector2d::Zero();  // looking at the horizon: no ground
-  return lever_m * (ray_rate.head<2>() / ray.z() - ray.head<2>() * ray_rate.z() / (ray.z() * ray.z()));
+  const Vector3d rate_ned = r * rate_body_radps;
+  // The level nadir shift per unit of horizontal rotation, L (w_e, -w_n), through the fit's gain.
+  const Vector2d level = lever_m * Vector2d(rate_ned.y(), -rate_ned.x());
+  return nadir_fit_gain(lever_m * ray.head<2>() / ray.z(), lever_m) * level;
 }
 
 double yaw_rate_radps(const NominalState& x, const Vector3d& rate_body_radps) {
@@ -56,14 +71,33 @@ double yaw_rate_radps(const NominalState& x, const Vector3d& rate_body_radps) {
   return (rate_body_radps.y() * std::sin(e.roll) + rate_body_radps.z() * std::cos(e.roll)) / c;
 }
 
+Eigen::RowVector2d camera_tilt_yaw_row(const NominalState& x) {
+  const Eigen::Matrix3d r = x.q_body_to_ned.toRotationMatrix();
+  if (!(r(2, 2) > 0.1)) return Eigen::RowVector2d::Zero();  // looking at the horizon: no ground
+  // Per unit of b_x and b_y: the turn about the vertical, less the perspective's, s x f / 2, with the line
+  // of sight's offset s = r_ne / r_d and the level shift f = [0 1; -1 0] (R b)_ne (per unit of height).
+  const Vector2d s = r.col(2).head<2>() / r(2, 2);
+  Eigen::RowVector2d row;
+  for (int i = 0; i < 2; ++i) {
+    const Vector3d e = r.col(i);
+    const Vector2d f(e.y(), -e.x());
+    row(i) = e.z() - 0.5 * (s.x() * f.y() - s.y() * f.x());
+  }
+  return row;
+}
+
+double camera_tilt_yaw_rad(const NominalState& x) { return camera_tilt_yaw_row(x) * x.b_cam_tilt_rad; }
+
 Linearized<1> heading_model(const NominalState& x, double z_yaw_rad, double sigma_rad, double yaw_rate_radps,
                             double max_pitch_rad) {
   Linearized<1> out;
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
   if (std::abs(e.pitch) > max_pitch_rad) return out;
-  out.y(0) = geo::wrap_pi(z_yaw_rad - e.yaw - x.t_cam_s * yaw_rate_radps);
+  const Eigen::RowVector2d tilt_row = camera_tilt_yaw_row(x);  // held (its attitude dependence is second order)
+  out.y(0) = geo::wrap_pi(z_yaw_rad - e.yaw - x.t_cam_s * yaw_rate_radps - tilt_row * x.b_cam_tilt_rad);
   out.h.block<1, 3>(0, err::kTheta.offset) = euler_to_global_rotation(e).inverse().row(2);
   out.h(0, err::kTc.offset) = yaw_rate_radps;
+  out.h.block<1, 2>(0, err::kCt.offset) = tilt_row;
   out.r(0, 0) = sigma_rad * sigma_rad;
   out.ok = true;
   return out;
@@ -105,16 +139,27 @@ const Eigen::Matrix2d kNadirShift{{0.0, 1.0}, {-1.0, 0.0}};
 // d Rz / d yaw = Rz rot90.
 const Eigen::Matrix2d kRot90{{0.0, -1.0}, {1.0, 0.0}};
 
-// d s / d b (camera_tilt_shift_ne): L Rz(yaw) kNadirShift.
-Eigen::Matrix2d camera_tilt_jacobian(double yaw_rad, double camera_lever_m) {
-  return camera_lever_m * rot_ne(yaw_rad) * kNadirShift;
+// The level nadir shift of a body tilt b, before the fit's gain: L kNadirShift (R (b_x, b_y, 0))_ne
+// (camera_tilt_shift_ne; Rz(yaw) kNadirShift L when level).
+Eigen::Matrix2d camera_tilt_jacobian(const Eigen::Matrix3d& r, double camera_lever_m) {
+  return camera_lever_m * kNadirShift * r.topLeftCorner<2, 2>();
 }
 
-// The VO tilt term's G1 - G0 at the current yaw (zero when either end has no lever).
-Eigen::Matrix2d vo_tilt_jacobian(double yaw_rad, const CloneSlot& clone, const VoCameraGeometry& camera) {
+// d/d dtheta of the tilt's level shift, L kNadirShift (Exp(dtheta) R b)_ne = -L kNadirShift [R b x]_ne.
+Eigen::Matrix<double, 2, 3> camera_tilt_attitude_jacobian(const Eigen::Matrix3d& r, double camera_lever_m,
+                                                          const Vector2d& b) {
+  const Vector3d rb = r * Vector3d(b.x(), b.y(), 0.0);
+  Eigen::Matrix3d skew;
+  skew << 0.0, -rb.z(), rb.y(), rb.z(), 0.0, -rb.x(), -rb.y(), rb.x(), 0.0;
+  return -camera_lever_m * kNadirShift * skew.topRows<2>();
+}
+
+// The VO tilt term's G1 - G0: G1 at the current attitude through nadir_gain1, G0 the clone's turned to
+// the current yaw less the turn since, through nadir_gain0 (zero when either end has no lever).
+Eigen::Matrix2d vo_tilt_jacobian(const NominalState& x, const CloneSlot& clone, const VoCameraGeometry& camera) {
   if (!(camera.lever1_m > 0.0) || !(clone.camera_lever_m > 0.0)) return Eigen::Matrix2d::Zero();
-  return camera_tilt_jacobian(yaw_rad, camera.lever1_m) -
-         camera_tilt_jacobian(yaw_rad - camera.turn_rad, clone.camera_lever_m);
+  return camera.nadir_gain1 * camera_tilt_jacobian(x.q_body_to_ned.toRotationMatrix(), camera.lever1_m) -
+         camera.nadir_gain0 * rot_ne(heading_h(x) - camera.turn_rad) * clone.tilt_jacobian_body;
 }
 
 // The VO time-offset term's v + c1 - g0: how much faster the seen ground moves at t1 than at t0.
@@ -122,10 +167,36 @@ Vector2d vo_seen_rate_change(const NominalState& x, const CloneSlot& clone, cons
   return x.v_ned_mps.head<2>() + camera.pointing_rate1_ne_mps - clone.seen_ground_rate_ne_mps;
 }
 
+// VO's D -> M D: both frames were placed with yaws t_cam psi' behind, and with the tilt's yaw part behind
+// (with the tilt term), which turns the pair's coordinates by as much (eskf_measurements.hpp).
+Eigen::Matrix2d vo_late_yaw(const NominalState& x, const VoCameraGeometry& camera, bool tilt) {
+  return Eigen::Matrix2d::Identity() -
+         (x.t_cam_s * camera.yaw_rate1_radps + (tilt ? double(camera.tilt_yaw_row1 * x.b_cam_tilt_rad) : 0.0)) * kRot90;
+}
+
+bool vo_has_tilt(const CloneSlot& clone, const VoCameraGeometry& camera) {
+  return camera.lever1_m > 0.0 && clone.camera_lever_m > 0.0;
+}
+
 }  // namespace
 
+Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m, const Eigen::Matrix2d& gain) {
+  return gain * camera_tilt_jacobian(x.q_body_to_ned.toRotationMatrix(), camera_lever_m) * x.b_cam_tilt_rad;
+}
+
+Eigen::Matrix2d vo_clone_nadir_gain(const NominalState& x, double lever1_m, double lever0_m, const Vector2d& d_ne_m) {
+  const Vector3d ray = x.q_body_to_ned * Vector3d::UnitZ();
+  if (!(ray.z() > 0.1) || !(lever1_m > 0.0)) return nadir_fit_gain(d_ne_m, lever0_m);
+  return nadir_fit_gain(lever1_m * ray.head<2>() / ray.z() + d_ne_m, lever0_m);
+}
+
+Eigen::Matrix2d vo_clone_tilt_jacobian(const NominalState& x, double camera_lever_m) {
+  if (!(camera_lever_m > 0.0)) return Eigen::Matrix2d::Zero();
+  return rot_ne(-heading_h(x)) * camera_tilt_jacobian(x.q_body_to_ned.toRotationMatrix(), camera_lever_m);
+}
+
 Vector2d camera_tilt_shift_ne(const NominalState& x, double camera_lever_m) {
-  return camera_tilt_jacobian(heading_h(x), camera_lever_m) * x.b_cam_tilt_rad;
+  return camera_tilt_shift_ne(x, camera_lever_m, nadir_fit_gain(x, camera_lever_m));
 }
 
 Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, const Eigen::Matrix2d& r_ne_m2,
@@ -140,15 +211,14 @@ Linearized<2> position_ne_model(const NominalState& x, const Vector2d& z_ne_m, c
     out.y -= x.t_cam_s * seen_rate;
     out.h.block<2, 2>(0, err::kV.offset) += x.t_cam_s * Eigen::Matrix2d::Identity();
     out.h.block<2, 1>(0, err::kTc.offset) = seen_rate;
-    const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
-    const Eigen::Matrix2d hb = camera_tilt_jacobian(e.yaw, lever);
-    const Vector2d shift = hb * x.b_cam_tilt_rad;
-    out.y -= shift;
+    const Eigen::Matrix3d rot = x.q_body_to_ned.toRotationMatrix();
+    const Eigen::Matrix2d gain = nadir_fit_gain(x, lever);
+    const Eigen::Matrix2d hb = gain * camera_tilt_jacobian(rot, lever);
+    out.y -= hb * x.b_cam_tilt_rad;
     out.h.block<2, 2>(0, err::kCt.offset) = hb;
-    // The shift turns with the yaw: d s / d dtheta = (d Rz / d yaw) M b L  (d yaw / d dtheta), the
-    // latter the heading model's row.
-    out.h.block<2, 3>(0, err::kTheta.offset) = (kRot90 * shift) * euler_to_global_rotation(e).inverse().row(2);
-    if (pointing.tilt_from_filter) out.h.block<2, 2>(0, err::kTheta.offset) += lever * kNadirShift;
+    // The tilt's axes turn with the attitude (W held).
+    out.h.block<2, 3>(0, err::kTheta.offset) = gain * camera_tilt_attitude_jacobian(rot, lever, x.b_cam_tilt_rad);
+    if (pointing.tilt_from_filter) out.h.block<2, 2>(0, err::kTheta.offset) += gain * lever * kNadirShift;
   }
   out.r = r_ne_m2;
   out.ok = true;
@@ -159,8 +229,9 @@ Vector2d vo_displacement_h(const NominalState& x, const Clones& clones, int slot
                            double heading_offset_used_rad, const VoCameraGeometry& camera) {
   const double a = x.b_ahrs_yaw_rad - heading_offset_used_rad;
   const CloneSlot& clone = clones[slot];
-  const Vector2d seen = position_ne_h(x, tau1_s) - clone.p_ne_m +
-                        vo_tilt_jacobian(heading_h(x), clone, camera) * x.b_cam_tilt_rad +
+  const Vector2d d = position_ne_h(x, tau1_s) - clone.p_ne_m;
+  const Vector2d seen = vo_late_yaw(x, camera, vo_has_tilt(clone, camera)) * d +
+                        vo_tilt_jacobian(x, clone, camera) * x.b_cam_tilt_rad +
                         x.t_cam_s * vo_seen_rate_change(x, clone, camera);
   return x.k_vo * rot_ne(a) * seen;
 }
@@ -176,20 +247,27 @@ Linearized<2> vo_displacement_model(const NominalState& x, const Clones& clones,
   Eigen::Matrix2d dr;  // d Rz / da
   dr << -std::sin(a), -std::cos(a), std::cos(a), -std::sin(a);
   const geo::EulerRad e = geo::euler_from_quat(x.q_body_to_ned);
-  const Eigen::Matrix2d g = vo_tilt_jacobian(e.yaw, clones[slot], camera);
+  const Vector2d d_true = position_ne_h(x, tau1_s) - clones[slot].p_ne_m;
+  const Eigen::Matrix2d g = vo_tilt_jacobian(x, clones[slot], camera);
   const Vector2d rate_change = vo_seen_rate_change(x, clones[slot], camera);
-  const Vector2d d = position_ne_h(x, tau1_s) - clones[slot].p_ne_m + g * x.b_cam_tilt_rad + x.t_cam_s * rate_change;
-  out.h.block<2, 2>(0, err::kP.offset) = k * r;
-  out.h.block<2, 2>(0, err::kV.offset) = k * (tau1_s + x.t_cam_s) * r;
-  out.h.block<2, 1>(0, err::kTc.offset) = k * r * rate_change;
-  out.h.block<2, 2>(0, clone_slice(slot).offset) = -k * r;
+  const bool tilt = vo_has_tilt(clones[slot], camera);
+  const Eigen::Matrix2d m = vo_late_yaw(x, camera, tilt);
+  const Vector2d d = m * d_true + g * x.b_cam_tilt_rad + x.t_cam_s * rate_change;
+  out.h.block<2, 2>(0, err::kP.offset) = k * r * m;
+  out.h.block<2, 2>(0, err::kV.offset) = k * r * (tau1_s * m + x.t_cam_s * Eigen::Matrix2d::Identity());
+  out.h.block<2, 1>(0, err::kTc.offset) = k * r * (rate_change - camera.yaw_rate1_radps * kRot90 * d_true);
+  out.h.block<2, 2>(0, clone_slice(slot).offset) = -k * r * m;
   out.h.block<2, 1>(0, err::kBy.offset) = k * dr * d;
   out.h.block<2, 1>(0, err::kK.offset) = r * d;
-  if (!g.isZero()) {
-    out.h.block<2, 2>(0, err::kCt.offset) = k * r * g;
-    // Both G turn with the yaw: d (G b) / d yaw = rot90 G b (Rz' = rot90 Rz, and rot90 commutes with Rz).
+  if (tilt) {
+    const Eigen::Matrix3d rot = x.q_body_to_ned.toRotationMatrix();
+    out.h.block<2, 2>(0, err::kCt.offset) = k * r * (g - (kRot90 * d_true) * camera.tilt_yaw_row1);
+    // G1's axes turn with the attitude (W1 held), G0's with the yaw (W0 held): d (G0 b) / d yaw = W0 rot90 Rz G0_body b.
+    const Vector2d turned0 = rot_ne(heading_h(x) - camera.turn_rad) * clones[slot].tilt_jacobian_body * x.b_cam_tilt_rad;
     out.h.block<2, 3>(0, err::kTheta.offset) =
-        k * r * (kRot90 * g * x.b_cam_tilt_rad) * euler_to_global_rotation(e).inverse().row(2);
+        k * r *
+        (camera.nadir_gain1 * camera_tilt_attitude_jacobian(rot, camera.lever1_m, x.b_cam_tilt_rad) -
+         (camera.nadir_gain0 * kRot90 * turned0) * euler_to_global_rotation(e).inverse().row(2));
   }
   out.r = r_ne_m2;
   out.ok = true;

@@ -42,9 +42,9 @@ struct Slice {
 //                          after turns); observed through the gravity a wrong tilt leaks into the
 //                          velocity that VO and fixes see, and the camera lever of each fix
 // 22     t_cam_s           the camera's exposure time minus its frame timestamp, s (clock offset, driver
-//                          and exposure latency the camera config did not remove); observed by fixes
-//                          taken while the seen ground moves fast (in a turn at 800 m it moves 4x faster
-//                          than the aircraft: eskf_measurements.hpp, camera_pointing_rate_ne)
+//                          and exposure latency the camera config did not remove); observed where the
+//                          camera's roll/pitch changes fast (roll-ins and roll-outs), by the turns' headings
+//                          and VO's turned displacement (eskf_measurements.hpp, camera_pointing_rate_ne)
 namespace nominal {
 inline constexpr Slice kP{0, 3};
 inline constexpr Slice kV{3, 3};
@@ -139,6 +139,8 @@ struct CloneSlot {
   // How fast the ground the camera saw then was moving (velocity plus pointing rate, held at the
   // clone's nominal): a camera time offset moves both ends of a VO interval by it (eskf_measurements.hpp).
   Vector2d seen_ground_rate_ne_mps = Vector2d::Zero();
+  // The camera tilt's shift of that frame per unit of tilt, in its heading's axes (vo_clone_tilt_jacobian).
+  Eigen::Matrix2d tilt_jacobian_body = Eigen::Matrix2d::Zero();
 };
 using Clones = std::array<CloneSlot, kMaxClones>;
 
