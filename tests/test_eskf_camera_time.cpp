@@ -27,7 +27,7 @@ struct TimeRun {
 // mixed() with its climbs and descents left out: their commands start as steps of pitch rate, which the
 // offset's model cannot foresee (it takes the rate at the stamp), and a step inside [t, t + t_cam] moves a
 // fix by up to L dq t_cam, 1.4 m at 0.03 rad/s and 60 ms. On mixed() itself a 60 ms offset is learned as
-// 31-41 +- 6.5 ms (docs/estimation.md, session 17).
+// 31-43 +- 6.5 ms, measured before the heading took the tilt's turn (docs/estimation.md).
 Profile level_turns(double duration_s) {
   Profile p = mixed(duration_s);
   for (Segment& s : p.segments) s.climb_mps = 0.0, s.accel_mps2 = 0.0;
