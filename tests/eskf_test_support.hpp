@@ -206,6 +206,15 @@ struct PlacedFrame {
   }
 };
 
+// A frame from a camera tilted off its mount by b (about body x, y), placed with x's attitude alone.
+inline PlacedFrame tilted_frame(const NominalState& x, const Eigen::Vector2d& b, double height_m) {
+  PlacedFrame f;
+  f.q_placed = x.q_body_to_ned;
+  f.q_cam = x.q_body_to_ned * geo::quat_exp(Eigen::Vector3d(b.x(), b.y(), 0.0));
+  f.height_m = height_m;
+  return f;
+}
+
 // The least-squares similarity b = s R a + t (complex numbers: b = z a + t); where a = 0 lands.
 inline Eigen::Vector2d similarity_origin(const std::vector<Eigen::Vector2d>& a, const std::vector<Eigen::Vector2d>& b) {
   using C = std::complex<double>;

@@ -246,11 +246,7 @@ TEST(EskfJacobian, HeadingModelIsTheTrueYaw) {
         NominalState x;
         x.q_body_to_ned = geo::quat_from_euler({bank_deg * kDeg, 2.0 * kDeg, yaw_deg * kDeg});
         x.b_cam_tilt_rad = b;
-        PlacedFrame f;
-        f.q_placed = x.q_body_to_ned;
-        f.q_cam = x.q_body_to_ned * geo::quat_exp(Eigen::Vector3d(b.x(), b.y(), 0.0));
-        f.height_m = 800.0;
-        EXPECT_NEAR(fitted_turn_rad(f), camera_tilt_yaw_rad(x), 0.03 * kDeg) << "bank " << bank_deg << " yaw " << yaw_deg;
+        EXPECT_NEAR(fitted_turn_rad(tilted_frame(x, b, 800.0)), camera_tilt_yaw_rad(x), 0.03 * kDeg) << "bank " << bank_deg << " yaw " << yaw_deg;
       }
   banked.q_body_to_ned = Eigen::Quaterniond::Identity();
   EXPECT_NEAR(camera_tilt_yaw_rad(banked), 0.0, 1e-12);
@@ -444,11 +440,7 @@ TEST(EskfJacobian, CameraTiltShiftIsWhatTheFitSees) {
         NominalState x;
         x.q_body_to_ned = geo::quat_from_euler({bank_deg * kDeg, 3.0 * kDeg, yaw_deg * kDeg});
         x.b_cam_tilt_rad = b;
-        PlacedFrame f;
-        f.q_placed = x.q_body_to_ned;
-        f.q_cam = x.q_body_to_ned * geo::quat_exp(Eigen::Vector3d(b.x(), b.y(), 0.0));
-        f.height_m = 600.0;
-        const Eigen::Vector2d exact = fitted_nadir_ne(f), model = camera_tilt_shift_ne(x, 600.0);
+        const Eigen::Vector2d exact = fitted_nadir_ne(tilted_frame(x, b, 600.0)), model = camera_tilt_shift_ne(x, 600.0);
         EXPECT_LT((exact - model).norm(), 0.07 * model.norm() + 0.02)
             << "bank " << bank_deg << " yaw " << yaw_deg << ": exact " << exact.transpose() << ", model " << model.transpose();
       }
