@@ -24,21 +24,14 @@ struct TimeRun {
   Eigen::Vector2d tilt = Eigen::Vector2d::Zero(), tilt_sigma = Eigen::Vector2d::Zero();
 };
 
-// mixed() with its climbs and descents left out: their commands start as steps of pitch rate, which the
-// offset's model cannot foresee (it takes the rate at the stamp), and a step inside [t, t + t_cam] moves a
-// fix by up to L dq t_cam, 1.4 m at 0.03 rad/s and 60 ms. On mixed() itself a 60 ms offset is learned as
-// 31-43 +- 6.5 ms, measured before the heading took the tilt's turn (docs/estimation.md).
-Profile level_turns(double duration_s) {
-  Profile p = mixed(duration_s);
-  for (Segment& s : p.segments) s.climb_mps = 0.0, s.accel_mps2 = 0.0;
-  return p;
-}
-
-// A 120 s level flight with a 90 and a 180 deg turn in wind: VO every frame, a satellite fix every 3 s
-// (3 m per axis, 0.5 s late) and a matcher heading with each, all from a camera 800 m above the
-// ground, tilted by tilt_true and exposed t_cam_true after each frame's stamp.
+// A 120 s flight with a 90 and a 180 deg turn, climbs and descents, in wind: VO every frame, a satellite
+// fix every 3 s (3 m per axis, 0.5 s late) and a matcher heading with each, all from a camera 800 m above
+// the ground, tilted by tilt_true and exposed t_cam_true after each frame's stamp. The climbs begin as
+// steps of pitch rate and the turns as steps of roll rate: a step inside [t, t + t_cam] turns the camera
+// before the frame is exposed, which the stamp's rate does not show (up to L dq t_cam, 1.4 m at
+// 0.03 rad/s and 60 ms).
 TimeRun fly(uint64_t seed, double t_cam_true, const Eigen::Vector2d& tilt_true, const EskfConfig& config) {
-  static const Flight f = generate(level_turns(120.0));
+  static const Flight f = generate(mixed(120.0));
   FilterRun fr(f, seed, config);
   RunOptions o = vo_and_fixes_from_height(kHeightM);
   o.vo_camera_height_m = kHeightM;
@@ -60,6 +53,12 @@ EskfConfig with_vo_tilt(EskfConfig c) {
   return c;
 }
 
+// Session 17's model: the body rate at the stamp (smoothed), the measurement fused at once.
+EskfConfig stamp_rate(EskfConfig c) {
+  c.camera_time.rate_window_s = 0.0;
+  return c;
+}
+
 EskfConfig offset_pinned() {
   EskfConfig c = matched_config();
   c.camera_time.initial_sigma_s = 0.0;  // the camera config's offset believed exact
@@ -77,11 +76,16 @@ TEST(EskfCameraTime, ALateCameraIsLearnedBesideAPitchedMount) {
   const Eigen::Vector2d tilt_true(0.0, 0.5 * kDeg);
   constexpr int kRuns = 4;
   int inside = 0, tilt_inside = 0;
-  double rms_learned = 0.0, rms_pinned = 0.0;
+  double rms_learned = 0.0, rms_pinned = 0.0, error_window_s = 0.0, error_stamp_s = 0.0;
   for (int run = 0; run < kRuns; ++run) {
     const TimeRun learned = fly(400 + run, t_true, tilt_true, with_vo_tilt(matched_config()));
     const TimeRun pinned = fly(400 + run, t_true, tilt_true, with_vo_tilt(offset_pinned()));
+    const TimeRun stamp = fly(400 + run, t_true, tilt_true, with_vo_tilt(stamp_rate(matched_config())));
     inside += std::abs(learned.t_cam_s - t_true) < 2.5 * learned.t_cam_sigma_s;
+    error_window_s += std::abs(learned.t_cam_s - t_true) / kRuns;
+    error_stamp_s += std::abs(stamp.t_cam_s - t_true) / kRuns;
+    std::printf("[camera time] run %d: with the stamp's rate %.1f +- %.1f ms\n", run, 1e3 * stamp.t_cam_s,
+                1e3 * stamp.t_cam_sigma_s);
     tilt_inside += std::abs(learned.tilt.y() - tilt_true.y()) < 3.0 * learned.tilt_sigma.y();
     const double a = rms_error_after(learned.r, 60.0), b = rms_error_after(pinned.r, 60.0);
     rms_learned += a / kRuns, rms_pinned += b / kRuns;
@@ -90,14 +94,18 @@ TEST(EskfCameraTime, ALateCameraIsLearnedBesideAPitchedMount) {
                 run, 1e3 * learned.t_cam_s, 1e3 * learned.t_cam_sigma_s, 1e3 * t_true, learned.tilt.y() / kDeg,
                 learned.tilt_sigma.y() / kDeg, pinned.tilt.y() / kDeg, tilt_true.y() / kDeg, a, b);
   }
-  std::printf("[camera time] over %d runs: position RMS %.2f m learned, %.2f m pinned\n", kRuns, rms_learned, rms_pinned);
-  // THEN the offset is learned to within 2.5 sigma in every run (measured: 44-68 +- 7.7 ms; it is weakly
-  // observable now that a steady turn does not show it)...
+  std::printf("[camera time] over %d runs: position RMS %.2f m learned, %.2f m pinned; mean offset error %.1f ms "
+              "(the stamp's rate: %.1f ms)\n",
+              kRuns, rms_learned, rms_pinned, 1e3 * error_window_s, 1e3 * error_stamp_s);
+  // THEN the offset is learned to within 2.5 sigma in every run (measured: 49-65 +- 5.8 ms; it is weakly
+  // observable: a steady turn does not show it)...
   EXPECT_EQ(inside, kRuns);
-  // ...the pitch tilt to within 3 sigma of the mount's (measured 0.33-0.49 +- 0.17 deg; with the offset pinned
-  // at zero it takes the offset's lean, 0.64-0.84)...
+  // ...where the stamp's rate learns it short (measured 33-47 ms: mean error 19.8 ms against 6.1)...
+  EXPECT_LT(error_window_s, error_stamp_s);
+  // ...the pitch tilt to within 3 sigma of the mount's (measured 0.27-0.49 +- 0.16 deg; with the offset pinned
+  // at zero it takes the offset's lean, 0.60-0.80)...
   EXPECT_EQ(tilt_inside, kRuns);
-  // ...and the position is better than with the offset taken as zero (measured: 3.6 m against 4.6 m)
+  // ...and the position is better than with the offset taken as zero (measured: 3.6 m against 4.4 m)
   EXPECT_LT(rms_learned, rms_pinned);
 }
 
@@ -116,8 +124,9 @@ TEST(EskfCameraTime, NeesOfTheOffsetIsInsideItsBand) {
     nees_t.add(fly(500 + run, t_true, Eigen::Vector2d::Zero(), cfg).r, err::kTc.offset, err::kTc.size);
   }
   // THEN the NEES (1 dof) averaged over runs and epochs lies inside the chi-square 95 % band, and so
-  // does the run average at most epochs (neighbouring epochs are correlated). Measured: mean 1.12 (band
-  // 0.67-1.39), inside at 60 of 60 epochs; the 75 % per-epoch threshold was set in session 16, at 47 of 60.
+  // does the run average at most epochs (neighbouring epochs are correlated). Measured: mean 1.15 (band
+  // 0.67-1.39), inside at 58 of 60 epochs (the stamp's rate: 1.70, 20 of 60); the 75 % per-epoch threshold
+  // was set in session 16, at 47 of 60.
   const auto b = nees_t.band(err::kTc.size);
   std::printf("[camera time] NEES (%d runs, %d epochs): mean %.2f (band %.2f-%.2f) inside %d/%d\n", kRuns, b.epochs,
               b.mean, b.lo, b.hi, b.inside, b.epochs);

@@ -240,3 +240,57 @@ TEST(EskfDelayed, NoHeapAllocationPerStepOrUpdate) {
   EXPECT_EQ(during, 0);
   EXPECT_GT(filter.aid(AidKind::kSatellite).n_fused, 5u);
 }
+
+TEST(ImuRing, MeanGyroHoldsEachSampleUntilTheNext) {
+  // GIVEN samples of 1, 3 and 5 rad/s about x at 0, 10 and 30 ms, and an epoch without one at 20 ms
+  ImuRing ring;
+  ring.reset(8);
+  auto push = [&](double t_s, double wx, bool has) {
+    ImuRecord r;
+    r.t_s = t_s;
+    r.gyro_radps = Eigen::Vector3d(wx, 0.0, 0.0);
+    r.has_sample = has;
+    ring.push(r);
+  };
+  push(0.00, 1.0, true);
+  push(0.01, 3.0, true);
+  push(0.02, 0.0, false);
+  push(0.03, 5.0, true);
+  // THEN over [5, 35] ms: (5 ms x 1 + 10 ms x 3 + 5 ms x 5) / 20 ms = 3 (the 20-30 ms epoch has no sample)
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  ASSERT_TRUE(ring.mean_gyro(0.005, 0.035, &mean));
+  EXPECT_NEAR(mean.x(), 3.0, 1e-12);
+  // ...the last sample holds past the newest epoch, and an empty interval or one before any sample has no mean
+  ASSERT_TRUE(ring.mean_gyro(0.04, 0.05, &mean));
+  EXPECT_NEAR(mean.x(), 5.0, 1e-12);
+  EXPECT_FALSE(ring.mean_gyro(0.02, 0.02, &mean));
+  EXPECT_FALSE(ring.mean_gyro(0.021, 0.029, &mean));
+}
+
+TEST(EskfDelayed, CameraMeasurementsWaitForTheImuOverTheirExposure) {
+  // GIVEN a filter whose IMU has just reached a frame's stamp t, and a matcher heading for that frame
+  const Flight f = generate(mixed(4.0));
+  Eskf on_time(matched_config()), late(matched_config());
+  fly(on_time, f, f.imu, 2.0);
+  fly(late, f, f.imu, 2.0);
+  const double t = on_time.time_s(), w = on_time.config().camera_time.rate_window_s;
+  const double yaw = geo::euler_from_quat(f.at(t).q).yaw + 0.2 * kDeg;
+  // WHEN it arrives at once: it waits while the IMU has not covered t + rate_window_s...
+  EXPECT_EQ(on_time.fuse_heading(t, yaw, 0.3 * kDeg), FusionOutcome::kQueued);
+  auto feed = [&](Eskf& filter, double until_s) {
+    for (const Sample& s : f.imu) {
+      if (s.t_s > filter.time_s() && s.t_s <= until_s) filter.on_imu(s.t_s, s.gyro_radps, s.accel_mps2);
+    }
+  };
+  feed(on_time, t + w - 0.01);
+  EXPECT_EQ(on_time.aid(AidKind::kHeading).n_received, 0u);
+  // ...and is fused at its own time once it has
+  feed(on_time, t + w + 0.01);
+  EXPECT_EQ(on_time.aid(AidKind::kHeading).n_fused, 1u);
+  // THEN it is the same as the heading arriving 0.5 s late, bit for bit
+  feed(late, t + 0.5);
+  EXPECT_EQ(late.fuse_heading(t, yaw, 0.3 * kDeg), FusionOutcome::kFused);
+  feed(on_time, t + 0.5);
+  EXPECT_EQ(relative_difference(on_time.state(), late.state()), 0.0);
+  EXPECT_EQ(relative_difference(on_time.covariance(), late.covariance()), 0.0);
+}

@@ -146,7 +146,8 @@ TEST(EskfHeading, WrongAndInvalidHeadingsAreRefused) {
   Eskf filter(matched_config());
   start_at_truth(filter, f);
   for (size_t k = 0; k < 1000; ++k) filter.on_imu(f.imu[k].t_s, f.imu[k].gyro_radps, f.imu[k].accel_mps2);
-  const double t = filter.time_s();
+  // A frame older than the exposure's window (CameraTimeNoise::rate_window_s): fused at once.
+  const double t = filter.time_s() - 2.0 * filter.config().camera_time.rate_window_s;
   const double yaw = geo::euler_from_quat(f.at(t).q).yaw;
   const double b0 = filter.ahrs_yaw_bias_rad();
   // A wrong fix's rotation 40 deg off is gated out and changes nothing...

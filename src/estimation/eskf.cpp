@@ -55,6 +55,7 @@ Eskf::Eskf(EskfConfig config) : config_(config), predictor_(config.output) {
   checkpoints_.reset(checkpoint_slots_, every);
   log_.reset(static_cast<size_t>(std::max(16, config_.max_log_records)));
   pending_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
+  held_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
 }
 
 const AidSourceConfig& Eskf::aid_config(AidKind k) const {
@@ -131,6 +132,7 @@ void Eskf::initialize(const InitialFix& fix) {
   imu_.reset(imu_capacity_);
   log_.reset(static_cast<size_t>(std::max(16, config_.max_log_records)));
   pending_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
+  held_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
   checkpoints_.reset(checkpoint_slots_, checkpoints_.every());
   ImuRecord start;
   start.t_s = fix.t_s;
@@ -257,6 +259,7 @@ size_t Eskf::poll_events(std::vector<FilterEvent>& out) {
 }
 
 size_t Eskf::history_memory_bytes() const {
-  return imu_.memory_bytes() + checkpoints_.memory_bytes() + log_.memory_bytes() + pending_.memory_bytes();
+  return imu_.memory_bytes() + checkpoints_.memory_bytes() + log_.memory_bytes() + pending_.memory_bytes() +
+         held_.memory_bytes();
 }
 }  // namespace orthonav::estimation::eskf

@@ -305,6 +305,12 @@ class Eskf {
   FusionOutcome apply_vo(Core& c, const MeasurementRecord& r);
   // The body rate for the camera's pointing rate: the smoothed gyro less its bias (zero before any).
   static Vector3d smoothed_body_rate_radps(const Core& c);
+  // The same for a camera measurement stamped t_s: the gyro's mean over its exposure's window
+  // (CameraTimeNoise::rate_window_s) less the bias; the smoothed rate when the wait is off.
+  Vector3d camera_body_rate_radps(const Core& c, double t_s) const;
+  // Camera measurements wait for the IMU to cover their exposure's window (held_, then release_held).
+  bool waits_for_rate(const MeasurementRecord& r) const;
+  void release_held();
   void apply_clone(Core& c, const MeasurementRecord& r) const;
   template <int M>
   FusionOutcome kalman_update(Core& c, AidKind kind, const Eigen::Matrix<double, M, 1>& y,
@@ -332,6 +338,7 @@ class Eskf {
   CheckpointRing<Core> checkpoints_;
   MeasurementLog log_;
   MeasurementLog pending_;
+  MeasurementLog held_;  // camera measurements until the IMU passes t + rate_window_s (sorted by time)
   uint64_t next_seq_ = 0;
   bool in_replay_ = false;
   bool throttled_ = false;

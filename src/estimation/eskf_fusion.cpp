@@ -111,6 +111,20 @@ Vector3d Eskf::smoothed_body_rate_radps(const Core& c) {
   return c.has_smoothed_gyro ? Vector3d(c.smoothed_gyro_radps - c.x.b_gyro_radps) : Vector3d::Zero();
 }
 
+Vector3d Eskf::camera_body_rate_radps(const Core& c, double t_s) const {
+  const double w = config_.camera_time.rate_window_s;
+  if (!(w > 0.0)) return smoothed_body_rate_radps(c);
+  // The exposure's window [t, t + t_cam] (either sign), widened to the smoothing length round its
+  // middle (one sample's noise biases t_cam toward 0, CameraTimeNoise), ending by t + w: the IMU the
+  // record waited for, so a replay sees the same samples.
+  const double t_cam = std::clamp(c.x.t_cam_s, -w, w);
+  const double mid = t_s + 0.5 * t_cam;
+  const double half = 0.5 * std::max(std::abs(t_cam), config_.camera_time.rate_smoothing_s);
+  Vector3d mean = Vector3d::Zero();
+  if (!imu_.mean_gyro(mid - half, std::min(mid + half, t_s + w), &mean)) return smoothed_body_rate_radps(c);
+  return mean - c.x.b_gyro_radps;
+}
+
 Eigen::Vector2d Eskf::to_ne(const Core& c, double lat_deg, double lon_deg) const {
   // At the aircraft's own height: the tangent-plane NE of a vertical line varies with height.
   const double alt = altitude_h(c.x, alt_origin_m_);
@@ -190,7 +204,7 @@ FusionOutcome Eskf::apply_heading(Core& c, const MeasurementRecord& r, bool firs
   const HeadingAidConfig& a = config_.heading;
   AidSourceStatus& s = c.aid[static_cast<int>(AidKind::kHeading)];
   const Linearized<1> lin =
-      heading_model(c.x, r.z(0), std::sqrt(r.r(0, 0)), yaw_rate_radps(c.x, smoothed_body_rate_radps(c)));
+      heading_model(c.x, r.z(0), std::sqrt(r.r(0, 0)), yaw_rate_radps(c.x, camera_body_rate_radps(c, r.t_s)));
   if (!c.aligned || !lin.ok) {
     aid_on_received(s, r.t_s);
     aid_on_outcome(s, a.aid, r.t_s, FusionOutcome::kRejectedModel);
@@ -237,7 +251,7 @@ FusionOutcome Eskf::apply_vo(Core& c, const MeasurementRecord& r) {
     return FusionOutcome::kRejectedNoClone;
   }
   const Eigen::Vector2d z = r.z.head<2>();
-  const Vector3d rate = smoothed_body_rate_radps(c);
+  const Vector3d rate = camera_body_rate_radps(c, r.t_s);
   const CloneSlot& clone = c.clones[slot];
   const VoCameraGeometry camera{config_.vo_camera_tilt ? r.lever_m : 0.0,
                                 geo::wrap_pi(heading_h(c.x) - clone.yaw_rad),
@@ -282,7 +296,7 @@ void Eskf::apply_clone(Core& c, const MeasurementRecord& r) const {
   c.clones[slot].camera_lever_m = r.lever_m;
   c.clones[slot].tilt_jacobian_body = vo_clone_tilt_jacobian(c.x, r.lever_m);
   c.clones[slot].seen_ground_rate_ne_mps =
-      c.x.v_ned_mps.head<2>() + camera_pointing_rate_ne(c.x, smoothed_body_rate_radps(c), r.lever_m);
+      c.x.v_ned_mps.head<2>() + camera_pointing_rate_ne(c.x, camera_body_rate_radps(c, r.t_s), r.lever_m);
 }
 
 FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind kind, bool first) {
@@ -290,7 +304,7 @@ FusionOutcome Eskf::apply_position(Core& c, const MeasurementRecord& r, AidKind 
   const Eigen::Vector2d z = geodetic ? to_ne(c, r.z(0), r.z(1)) : Eigen::Vector2d(r.z.head<2>());
   const double tau = r.t_s - c.t_s;
   const double lever_m = kind == AidKind::kSatellite ? r.lever_m : 0.0;
-  const Vector2d pointing_rate = camera_pointing_rate_ne(c.x, smoothed_body_rate_radps(c), lever_m);
+  const Vector2d pointing_rate = camera_pointing_rate_ne(c.x, camera_body_rate_radps(c, r.t_s), lever_m);
   Linearized<2> lin = position_ne_model(c.x, z, r.r, tau, {lever_m, r.tilt_from_filter}, pointing_rate);
   const double floor_m = kind == AidKind::kSatellite ? config_.sat.floor_sigma_m : 0.0;
   if (floor_m > 0.0) {

@@ -51,6 +51,24 @@ class ImuRing {
     }
     return lo;
   }
+  // The gyro averaged over [a_s, b_s] as the filter integrates it: each sample held until the next
+  // (the last one to b_s), epochs without a sample skipped. False when no sample covers any of it.
+  bool mean_gyro(double a_s, double b_s, Eigen::Vector3d* mean_radps) const {
+    if (empty() || !(b_s > a_s)) return false;
+    const int64_t start = std::max(floor_epoch(a_s), first_);
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    double w = 0.0;
+    for (int64_t e = start; e < next_ && at(e).t_s < b_s; ++e) {
+      const double lo = std::max(a_s, at(e).t_s);
+      const double hi = e + 1 < next_ ? std::min(b_s, at(e + 1).t_s) : b_s;
+      if (!at(e).has_sample || !(hi > lo)) continue;
+      sum += (hi - lo) * at(e).gyro_radps;
+      w += hi - lo;
+    }
+    if (!(w > 0.0)) return false;
+    *mean_radps = sum / w;
+    return true;
+  }
   size_t memory_bytes() const { return buf_.capacity() * sizeof(ImuRecord); }
 
  private:

@@ -75,6 +75,7 @@ void Eskf::advance(const ImuRecord& rec) {
   }
   t_last_input_s_ = std::max(t_last_input_s_, rec.t_s);
   flush_pending(rec.t_s, true);
+  release_held();
   for (int k = 0; k < kAidCount; ++k) {
     if (before[k] != AidState::kTimedOut && core_.aid[k].state == AidState::kTimedOut) {
       emit(core_.t_s, EventType::kSourceTimeout, static_cast<AidKind>(k));
@@ -103,21 +104,29 @@ FusionOutcome Eskf::submit(MeasurementRecord r) {
   r.processed = false;
   r.outcome = FusionOutcome::kNone;
   t_last_input_s_ = std::max(t_last_input_s_, r.t_s);
-  if (r.t_s > core_.t_s) {
-    if (r.t_s - core_.t_s > config_.imu_wait_s) {
-      // No IMU for a long while: the measurement drives the clock (gap model) so it is not held forever.
-      ImuRecord clock;
-      clock.t_s = r.t_s;
-      advance(clock);
-    } else {
-      if (pending_.full()) {
-        ++counters_.queue_overflow;
-        return FusionOutcome::kRejectedInvalid;
-      }
-      r.epoch = std::numeric_limits<int64_t>::max();  // sorted by time among the pending
-      pending_.insert(r);
-      return FusionOutcome::kQueued;
+  if (r.t_s - core_.t_s > config_.imu_wait_s) {
+    // No IMU for a long while: the measurement drives the clock (gap model) so it is not held forever.
+    ImuRecord clock;
+    clock.t_s = r.t_s;
+    advance(clock);
+  }
+  if (waits_for_rate(r) && r.t_s + config_.camera_time.rate_window_s > core_.t_s) {
+    if (held_.full()) {
+      ++counters_.queue_overflow;
+      return FusionOutcome::kRejectedInvalid;
     }
+    r.epoch = std::numeric_limits<int64_t>::max();  // sorted by time among the held
+    held_.insert(r);
+    return FusionOutcome::kQueued;
+  }
+  if (r.t_s > core_.t_s) {
+    if (pending_.full()) {
+      ++counters_.queue_overflow;
+      return FusionOutcome::kRejectedInvalid;
+    }
+    r.epoch = std::numeric_limits<int64_t>::max();  // sorted by time among the pending
+    pending_.insert(r);
+    return FusionOutcome::kQueued;
   }
   const int64_t epoch = imu_.floor_epoch(r.t_s);
   int64_t cp_epoch = -1;
@@ -154,6 +163,39 @@ void Eskf::flush_pending(double t_limit_s, bool inclusive) {
       replay_from(core_.epoch);
     }
   }
+}
+
+bool Eskf::waits_for_rate(const MeasurementRecord& r) const {
+  if (!(config_.camera_time.rate_window_s > 0.0)) return false;
+  switch (r.kind) {
+    case RecordKind::kVisualOdometry:
+    case RecordKind::kClone:
+    case RecordKind::kHeading: return true;
+    case RecordKind::kSatellite: return r.lever_m > 0.0;  // a camera fix, not a plain NE position
+    default: return false;
+  }
+}
+
+void Eskf::release_held() {
+  // Held records go into the log at their own epochs, and one replay from the earliest fuses them
+  // with everything after: the same as if they had arrived this late.
+  int64_t from = std::numeric_limits<int64_t>::max();
+  while (held_.size() > 0 && held_[0].t_s + config_.camera_time.rate_window_s <= core_.t_s) {
+    MeasurementRecord r = held_[0];
+    held_.drop_oldest();
+    const int64_t epoch = imu_.floor_epoch(r.t_s);
+    int64_t cp_epoch = -1;
+    if (epoch < 0 || !checkpoints_.at_or_before(epoch, &cp_epoch) || !imu_.contains(cp_epoch)) {
+      ++counters_.too_late;
+      emit(r.t_s, EventType::kMeasurementTooLate, AidKind::kCount, core_.t_s - r.t_s);
+      continue;
+    }
+    r.epoch = epoch;
+    if (log_.full()) log_.drop_oldest();
+    log_.insert(r);
+    from = std::min(from, epoch);
+  }
+  if (from != std::numeric_limits<int64_t>::max()) replay_from(from);
 }
 
 void Eskf::replay_from(int64_t epoch) {
@@ -257,8 +299,10 @@ FusionOutcome Eskf::fuse_vo(double t0_s, double t1_s, const Eigen::Vector2d& d_n
   for (size_t i = 0; i < log_.size() && !have_clone; ++i) {
     have_clone = log_[i].kind == RecordKind::kClone && std::abs(log_[i].t_s - t0_s) <= kCloneTimeToleranceS;
   }
-  for (size_t i = 0; i < pending_.size() && !have_clone; ++i) {
-    have_clone = pending_[i].kind == RecordKind::kClone && std::abs(pending_[i].t_s - t0_s) <= kCloneTimeToleranceS;
+  for (const MeasurementLog* q : {&pending_, &held_}) {
+    for (size_t i = 0; i < q->size() && !have_clone; ++i) {
+      have_clone = (*q)[i].kind == RecordKind::kClone && std::abs((*q)[i].t_s - t0_s) <= kCloneTimeToleranceS;
+    }
   }
   if (!have_clone) mark_frame(t0_s);
   MeasurementRecord r;

@@ -60,10 +60,12 @@ Eigen::Matrix2d nadir_fit_gain(const NominalState& x, double lever_m);  // at x'
 // fit above, the turn's roll/pitch part moves the found nadir at
 //   c = W(s) L (w_e, -w_n)                                   (camera_pointing_rate_ne)
 // and its yaw part w_d moves no nadir: it turns the frame about it. So a steady coordinated turn has
-// c = 0 (w is all yaw), a roll into a turn does not. c is taken at the middle of [t, t + t_cam]
-// (R Exp(w t_cam / 2)) from the gyro averaged over CameraTimeNoise::rate_smoothing_s (one sample's noise
-// would pull the offset's estimate toward 0). The rate is the stamp's: a rate that changes inside
-// [t, t + t_cam] (a roll-in's onset, a pull-up) is not foreseen, and biases the estimate low (docs).
+// c = 0 (w is all yaw), a roll into a turn does not. The turn is the rate's integral over [t, t + t_cam],
+// so w is the gyro's mean there (Eskf::camera_body_rate_radps: the measurement waits for the IMU to cover
+// it, CameraTimeNoise::rate_window_s; at least rate_smoothing_s wide, as one sample's noise would pull the
+// estimate toward 0), and c is taken at the window's middle (R Exp(w t_cam / 2)). (Session 17 took the
+// stamp's rate: a roll-in or pull-up starting inside the window was not foreseen, and 60 ms came out as
+// 33-47 ms in test_eskf_camera_time.)
 // A fix then sees p + t_cam (v + c) (H_t = v + c, H_v += t_cam; c held at the nominal), the matcher's
 // heading yaw + t_cam psi', and VO, whose two frames are both placed with yaws t_cam psi' behind, its
 // displacement turned by -t_cam psi' besides (vo_displacement_model). On a straight leg t_cam v is along

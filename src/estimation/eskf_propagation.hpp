@@ -64,6 +64,14 @@ struct CameraTimeNoise {
   // errors-in-variables effect (measured: 5 % short at 100 ms on the test flights with single samples,
   // 0.1 % of MEMS noise density). A fixed wing's rates change over seconds; judgment value.
   double rate_smoothing_s = 0.05;
+  // What a frame shows was exposed t_cam after its stamp, and the camera turns by the rate's integral
+  // over [t, t + t_cam], not by t_cam times the rate at t: a roll-in or pull-up that begins inside the
+  // window is seen by the frame but not by the stamp's rate, and biases t_cam low (docs/estimation.md).
+  // So camera measurements (fixes, VO and its clones, the matcher's heading) wait until the IMU covers
+  // this much after their stamp, and their body rate is the gyro's mean over the exposure's window
+  // (at least rate_smoothing_s wide, centred on t + t_cam / 2, ending by t + this). It bounds the
+  // |t_cam| the window follows exactly. 0: no wait, the smoothed gyro at the stamp (before session 18).
+  double rate_window_s = 0.1;
 };
 
 // The autopilot's slow roll/pitch error (its reported angles minus the true ones), as a first-order

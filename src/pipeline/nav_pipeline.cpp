@@ -354,7 +354,7 @@ void NavPipeline::handle_result(const RequestMeta& m, std::size_t attempt, visio
     // matcher found left between the orthorectified frame and the map.
     if (fused && config_.correct_heading && std::isfinite(fix.diag.rotation_deg)) {
       const double yaw = geo::wrap_pi(m.yaw_given_rad + fix.diag.rotation_deg * std::numbers::pi / 180.0);
-      if (filter_.on_heading({fix.t_frame_s, yaw, config_.matcher_yaw_sigma_rad}) == FusionOutcome::kFused)
+      if (accepted(filter_.on_heading({fix.t_frame_s, yaw, config_.matcher_yaw_sigma_rad})))
         ++stats_.heading_updates;
     }
     if (!fused) {

@@ -107,7 +107,7 @@ struct PipelineStats {
   long budget_capped = 0;     // search keyframes planned with fewer regions than usual for the same reason
   long texture_rejected = 0;  // keyframes failed without matching: the frame had too little texture
   long yaw_hypotheses = 0;    // coarse headings the matcher correlated, over all requests
-  long vo_fused = 0, vo_rejected = 0;
+  long vo_fused = 0, vo_rejected = 0;  // fused: accepted or waiting for the IMU past its exposure (the filter gates it then)
   long keyframes = 0, matches_tried = 0, matches_ok = 0;
   long fixes_fused = 0, fixes_rejected = 0;
   long relocalization_requests = 0;
