@@ -134,3 +134,34 @@ TEST(EskfCameraTime, NeesOfTheOffsetIsInsideItsBand) {
   EXPECT_LT(b.mean, b.hi);
   EXPECT_GE(b.inside, 0.75 * b.epochs);
 }
+
+TEST(EskfCameraTime, ARestartStartsFromTheSavedOffset) {
+  // GIVEN a restart with a saved offset of 41 ms at 4 ms sigma (S3: the service's state file)
+  InitialFix fix;
+  fix.position = {46.8, 10.2, 500.0};
+  fix.camera_time_offset_s = 0.041;
+  fix.camera_time_offset_sigma_s = 0.004;
+  Eskf filter(matched_config());
+  filter.initialize(fix);
+  // THEN the filter starts from it
+  EXPECT_DOUBLE_EQ(filter.camera_time_offset_s(), 0.041);
+  EXPECT_NEAR(filter.camera_time_offset_sigma_s(), 0.004, 1e-12);
+  // ...a saved sigma above the prior's is not taken (a saved value is no worse a prior than none)
+  InitialFix loose = fix;
+  loose.camera_time_offset_sigma_s = 1.0;
+  filter.initialize(loose);
+  EXPECT_NEAR(filter.camera_time_offset_sigma_s(), filter.config().camera_time.initial_sigma_s, 1e-12);
+  // ...an implausible one (NaN, half a second or more) is ignored: the prior is used
+  for (const double bad : {std::nan(""), 0.5, -2.0}) {
+    InitialFix b = fix;
+    b.camera_time_offset_s = bad;
+    filter.initialize(b);
+    EXPECT_EQ(filter.camera_time_offset_s(), 0.0);
+    EXPECT_NEAR(filter.camera_time_offset_sigma_s(), filter.config().camera_time.initial_sigma_s, 1e-12);
+  }
+  // ...and a filter told the offset is exact (initial sigma 0) keeps it pinned at the camera config's
+  Eskf pinned(offset_pinned());
+  pinned.initialize(fix);
+  EXPECT_EQ(pinned.camera_time_offset_s(), 0.0);
+  EXPECT_EQ(pinned.camera_time_offset_sigma_s(), 0.0);
+}

@@ -175,6 +175,7 @@ SavedState sample_state(double wall) {
   s.heading_offset_rad = 0.035, s.heading_offset_sigma_rad = 0.004;
   s.vo_scale = 0.987, s.vo_scale_sigma = 0.003;
   s.camera_tilt_rad = {0.0104, -0.0071}, s.camera_tilt_sigma_rad = 0.0021;
+  s.camera_time_offset_s = 0.0412, s.camera_time_offset_sigma_s = 0.0031;
   s.since_last_fix_s = 1.5;
   s.source = "sat";
   return s;
@@ -201,6 +202,8 @@ TEST(StateFile, RoundTripsExactlyAndLeavesNoTemporaryFile) {
   EXPECT_EQ(s.vo_scale_sigma, e.vo_scale_sigma);
   EXPECT_EQ(s.camera_tilt_rad, e.camera_tilt_rad);
   EXPECT_EQ(s.camera_tilt_sigma_rad, e.camera_tilt_sigma_rad);
+  EXPECT_EQ(s.camera_time_offset_s, e.camera_time_offset_s);
+  EXPECT_EQ(s.camera_time_offset_sigma_s, e.camera_time_offset_sigma_s);
   EXPECT_EQ(s.yaw_rad, e.yaw_rad);
   EXPECT_EQ(s.source, "sat");
   // Overwriting replaces it whole.

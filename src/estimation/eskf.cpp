@@ -123,7 +123,16 @@ void Eskf::initialize(const InitialFix& fix) {
   // The AHRS tilt error starts in its stationary distribution (also after a restart: it forgets in
   // tau, shorter than a reboot plus re-alignment is worth keeping it for).
   d.segment<2>(err::kAt.offset).setConstant(config_.ahrs_tilt.sigma_rad * config_.ahrs_tilt.sigma_rad);
-  d(err::kTc.offset) = config_.camera_time.initial_sigma_s * config_.camera_time.initial_sigma_s;
+  // A pinned offset (initial sigma 0: the camera config's offset taken as exact) stays pinned.
+  double t_cam_sigma = config_.camera_time.initial_sigma_s;
+  if (t_cam_sigma > 0.0 && fix.camera_time_offset_s && std::isfinite(*fix.camera_time_offset_s) &&
+      std::abs(*fix.camera_time_offset_s) < 0.5) {
+    core_.x.t_cam_s = *fix.camera_time_offset_s;
+    if (fix.camera_time_offset_sigma_s && *fix.camera_time_offset_sigma_s > 0.0 &&
+        *fix.camera_time_offset_sigma_s < t_cam_sigma)
+      t_cam_sigma = *fix.camera_time_offset_sigma_s;
+  }
+  d(err::kTc.offset) = t_cam_sigma * t_cam_sigma;
   core_.p = d.asDiagonal();
   AidSourceStatus& s = core_.aid[static_cast<int>(AidKind::kStartupFix)];
   aid_on_received(s, fix.t_s);

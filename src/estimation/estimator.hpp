@@ -46,6 +46,8 @@ struct InitialFix {
   // ...and the camera's tilt off its mount (about body x, y) with its 1-sigma per axis then, rad.
   std::optional<Eigen::Vector2d> camera_tilt_rad;
   std::optional<double> camera_tilt_sigma_rad;
+  // ...and the camera's exposure time minus its frame stamps with its 1-sigma then, s.
+  std::optional<double> camera_time_offset_s, camera_time_offset_sigma_s;
 };
 
 struct NavEstimate {

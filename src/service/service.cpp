@@ -527,6 +527,11 @@ void Service::initialize(const StartPosition& s) {
       fix.camera_tilt_rad = restart_->camera_tilt_rad;
       fix.camera_tilt_sigma_rad = std::max(restart_->camera_tilt_sigma_rad, 0.0009);  // 0.05 deg
     }
+    // The camera pipeline restarts with the companion (its queueing may settle differently): 5 ms at least.
+    if (restart_->camera_time_offset_sigma_s > 0.0) {
+      fix.camera_time_offset_s = restart_->camera_time_offset_s;
+      fix.camera_time_offset_sigma_s = std::max(restart_->camera_time_offset_sigma_s, 0.005);
+    }
   }
   pipeline_->initialize(fix);
   if (last_att_) pipeline_->on_attitude({last_att_->t_s, last_att_->roll_rad, last_att_->pitch_rad, last_att_->yaw_rad});
@@ -732,6 +737,8 @@ void Service::save_state_if_due(double now, const estimation::eskf::GpsOutputSna
   st.vo_scale_sigma = pipeline_->vo_scale_sigma();
   st.camera_tilt_rad = x.b_cam_tilt_rad;
   st.camera_tilt_sigma_rad = pipeline_->camera_tilt_sigma_rad().maxCoeff();
+  st.camera_time_offset_s = pipeline_->camera_time_offset_s();
+  st.camera_time_offset_sigma_s = pipeline_->camera_time_offset_sigma_s();
   st.source = out.source;
   const auto& attempts = pipeline_->match_attempts();
   for (auto it = attempts.rbegin(); it != attempts.rend(); ++it)

@@ -43,6 +43,8 @@ nlohmann::json to_json(const SavedState& s) {
           {"vo_scale_sigma", s.vo_scale_sigma},
           {"camera_tilt_rad", {s.camera_tilt_rad.x(), s.camera_tilt_rad.y()}},
           {"camera_tilt_sigma_rad", s.camera_tilt_sigma_rad},
+          {"camera_time_offset_s", s.camera_time_offset_s},
+          {"camera_time_offset_sigma_s", s.camera_time_offset_sigma_s},
           {"since_last_fix_s", s.since_last_fix_s},
           {"source", s.source}};
 }
@@ -109,6 +111,8 @@ std::variant<SavedState, StateRefused> load_state(const std::string& path, doubl
       s.camera_tilt_rad = {ct.at(0).get<double>(), ct.at(1).get<double>()};
       s.camera_tilt_sigma_rad = body.value("camera_tilt_sigma_rad", 0.0);
     }
+    s.camera_time_offset_s = body.value("camera_time_offset_s", 0.0);  // written since session 18
+    s.camera_time_offset_sigma_s = body.value("camera_time_offset_sigma_s", 0.0);
     s.since_last_fix_s = body.at("since_last_fix_s").get<double>();
     s.source = body.at("source").get<std::string>();
   } catch (const nlohmann::json::exception& e) {
@@ -118,7 +122,8 @@ std::variant<SavedState, StateRefused> load_state(const std::string& path, doubl
                       std::isfinite(s.sigma_h_m) && s.sigma_h_m > 0 && s.accel_bias_mps2.allFinite() &&
                       s.gyro_bias_radps.allFinite() && std::isfinite(s.heading_offset_rad) &&
                       std::isfinite(s.vo_scale) && std::isfinite(s.vo_scale_sigma) && s.camera_tilt_rad.allFinite() &&
-                      std::isfinite(s.camera_tilt_sigma_rad);
+                      std::isfinite(s.camera_tilt_sigma_rad) && std::isfinite(s.camera_time_offset_s) &&
+                      std::isfinite(s.camera_time_offset_sigma_s);
   if (!finite) return StateRefused{"impossible values (non-finite or out of range)"};
   if (s.v_ned_mps.norm() > 150.0 || s.accel_bias_mps2.norm() > 5.0 || s.gyro_bias_radps.norm() > 0.5)
     return StateRefused{"implausible velocity or biases"};

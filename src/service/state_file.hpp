@@ -26,6 +26,8 @@ struct SavedState {
   // The camera's tilt off its mount (about body x, y), rad, and its larger 1-sigma (files without it: 0, the prior).
   Eigen::Vector2d camera_tilt_rad = Eigen::Vector2d::Zero();
   double camera_tilt_sigma_rad = 0.0;
+  // The camera's exposure minus its frame stamps, s, and its 1-sigma (files without it: 0, the prior).
+  double camera_time_offset_s = 0.0, camera_time_offset_sigma_s = 0.0;
   double since_last_fix_s = -1.0;  // -1: no satellite fix yet
   std::string source;              // what the estimate rested on ("sat", "vo", ...)
 };
