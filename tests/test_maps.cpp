@@ -1,5 +1,6 @@
 // Georeferenced map source: GeoTIFF in any CRS and plain images with world files, exact
-// pixel <-> lat/lon, windows at a requested resolution and rotation, clear errors for bad files.
+// pixel <-> lat/lon, windows at a requested resolution and rotation, clear errors for bad files; the
+// map's stated accuracy from its metadata to the filter's reference sigma.
 #include <gtest/gtest.h>
 
 #include <gdal_priv.h>
@@ -13,6 +14,10 @@
 
 #include "geo/geo.hpp"
 #include "maps/geo_raster.hpp"
+#include "maps/mbtiles.hpp"
+#include "maps/tile_import.hpp"
+#include "maps/tiled_map.hpp"
+#include "pipeline/nav_pipeline.hpp"
 #include "temp_dir_support.hpp"
 
 namespace fs = std::filesystem;
@@ -205,4 +210,81 @@ TEST(GeoRaster, CorruptOrMissingFilesGiveClearErrors) {
   std::string bytes((std::istreambuf_iterator<char>(in)), {});
   std::ofstream(dir / "cut.tif", std::ios::binary) << bytes.substr(0, bytes.size() / 3);
   EXPECT_THROW(maps::GeoRaster::open((dir / "cut.tif").string()), maps::MapError);
+}
+
+namespace {
+void set_gdal_item(const fs::path& file, const char* value) {
+  GDALDataset* ds = static_cast<GDALDataset*>(GDALOpen(file.c_str(), GA_Update));
+  ASSERT_NE(ds, nullptr);
+  ds->SetMetadataItem(maps::kAccuracyGdalItem, value);
+  GDALClose(ds);
+}
+}  // namespace
+
+TEST(MapAccuracy, TheStatedAccuracyTravelsFromTheRasterThroughTheStoreToTheFilter) {
+  // GIVEN a GeoTIFF whose metadata states CE90 4.5 m (gdal_edit.py -mo ORTHONAV_ACCURACY_CE90_M=4.5)
+  const fs::path tif = temp_dir() / "stated.tif";
+  write_utm_geotiff(tif, 580000.0, 5184000.0, 300, 300);
+  set_gdal_item(tif, "4.5");
+  // THEN both raster readers report it...
+  EXPECT_EQ(maps::GeoRaster::open(tif.string()).stated_accuracy_ce90_m(), 4.5);
+  EXPECT_EQ(maps::open_tiled_map(tif.string())->stated_accuracy_ce90_m(), 4.5);
+  // ...an import copies it into the store's metadata, and the store reports it
+  const fs::path store_path = temp_dir() / "stated.mbtiles";
+  fs::remove(store_path);
+  {
+    maps::MbtilesStore store(store_path.string(), maps::MbtilesStore::Mode::kReadWrite);
+    maps::import_raster(tif.string(), store);
+    EXPECT_EQ(*store.metadata(maps::kAccuracyMetadataKey), "4.500");
+  }
+  const auto tiled = maps::open_tiled_map(store_path.string());
+  EXPECT_EQ(tiled->stated_accuracy_ce90_m(), 4.5);
+  // ...and the filter's reference sigma is it as a per-axis sigma: 4.5 / sqrt(-2 ln 0.1) = 2.097 m
+  const pipeline::PipelineConfig pc;
+  EXPECT_NEAR(pipeline::map_reference_sigma_m(pc, *tiled), 2.0970, 1e-4);
+  // An operator's value on import wins over the raster's
+  {
+    maps::MbtilesStore store(store_path.string(), maps::MbtilesStore::Mode::kReadWrite);
+    maps::ImportOptions o;
+    o.accuracy_ce90_m = 7.0;
+    maps::import_raster(tif.string(), store, o);
+  }
+  EXPECT_EQ(maps::open_tiled_map(store_path.string())->stated_accuracy_ce90_m(), 7.0);
+  // A map that states nothing gets the configured default
+  const fs::path plain = temp_dir() / "plain.tif";
+  write_utm_geotiff(plain, 580000.0, 5184000.0, 300, 300);
+  const maps::GeoRaster unstated = maps::GeoRaster::open(plain.string());
+  EXPECT_FALSE(unstated.stated_accuracy_ce90_m().has_value());
+  EXPECT_EQ(pipeline::map_reference_sigma_m(pc, unstated), pc.map_reference_sigma_m);
+}
+
+TEST(MapAccuracy, AnImplausibleStatedAccuracyIsRefusedWithWhatToFix) {
+  // A raster or a store whose stated accuracy is not a distance in (0, 1000) m does not open: the
+  // message names the file, the value and the option that sets it
+  const fs::path tif = temp_dir() / "bad_stated.tif";
+  write_utm_geotiff(tif, 580000.0, 5184000.0, 300, 300);
+  for (const char* bad : {"-3", "abc", "5 m", "1e9", "nan"}) {
+    set_gdal_item(tif, bad);
+    try {
+      maps::GeoRaster::open(tif.string());
+      ADD_FAILURE() << "opened with a stated accuracy of " << bad;
+    } catch (const maps::MapError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("bad_stated.tif"), std::string::npos) << what;
+      EXPECT_NE(what.find(bad), std::string::npos) << what;
+      EXPECT_NE(what.find("--accuracy-ce90-m"), std::string::npos) << what;
+    }
+    EXPECT_THROW(maps::open_tiled_map(tif.string()), maps::MapError) << bad;
+  }
+  const fs::path store_path = temp_dir() / "bad_stated.mbtiles";
+  fs::remove(store_path);
+  {
+    maps::MbtilesStore store(store_path.string(), maps::MbtilesStore::Mode::kReadWrite);
+    set_gdal_item(tif, "3");
+    maps::import_raster(tif.string(), store);
+    EXPECT_THROW(maps::set_stated_accuracy(store, 0.0), maps::MapError);
+    EXPECT_THROW(maps::set_stated_accuracy(store, std::nan("")), maps::MapError);
+    store.set_metadata(maps::kAccuracyMetadataKey, "-1");  // as a hand edit would
+  }
+  EXPECT_THROW(maps::open_tiled_map(store_path.string()), maps::MapError);
 }

@@ -417,7 +417,7 @@ TEST(TileFetchCli, KilledWithSigkillResumesAndVerifies) {
   const std::string store = (d / "mission.mbtiles").string();
   const std::vector<std::string> args{"maps", "fetch", "--plan", (d / "plan.csv").string(), "--source", server.url(), "--out", store,
                                       "--zoom", "18", "--fallback-zoom", "17", "--buffer-m", "400", "--rate", "100",
-                                      "--connections", "2", "--min-zoom", "16"};
+                                      "--connections", "2", "--min-zoom", "16", "--accuracy-ce90-m", "5"};
   const size_t planned = maps::corridor_tiles(line, 400.0, 18).size();
   ASSERT_GT(planned, 40u);
   pid_t pid = 0;
@@ -454,6 +454,8 @@ TEST(TileFetchCli, KilledWithSigkillResumesAndVerifies) {
   EXPECT_NE(out.find("0 holes"), std::string::npos) << out;
   ASSERT_EQ(run_cli({"maps", "info", store}, &out), 0) << out;
   EXPECT_NE(out.find("zoom 16"), std::string::npos) << out;
+  EXPECT_NE(out.find("orthonav:accuracy_ce90_m 5.000"), std::string::npos) << out;  // the provider's stated accuracy
+  EXPECT_EQ(maps::open_tiled_map(store)->stated_accuracy_ce90_m(), 5.0);
   // A store with a hole in its corridor fails verification.
   {
     maps::MbtilesStore s(store, maps::MbtilesStore::Mode::kReadWrite);

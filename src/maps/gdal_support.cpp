@@ -80,4 +80,10 @@ GeoBounds raster_bounds(const std::array<double, 6>& gt, CrsTransforms& t, int w
   return b;
 }
 
+std::optional<double> stated_accuracy_of(GDALDataset& ds, const std::string& path) {
+  const char* item = ds.GetMetadataItem(kAccuracyGdalItem);
+  if (!item) return std::nullopt;
+  return parse_accuracy_ce90_m(item, "map '" + path + "' (metadata " + kAccuracyGdalItem + ")");
+}
+
 }  // namespace orthonav::maps::detail

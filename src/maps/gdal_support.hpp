@@ -9,6 +9,7 @@
 #include <array>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "geo/geo.hpp"
@@ -32,6 +33,8 @@ using DatasetPtr = std::unique_ptr<GDALDataset, DatasetCloser>;
 
 // `what` names the file's role in messages ("map", "DEM").
 DatasetPtr open_dataset(const std::string& path, const std::string& what);
+// The raster's kAccuracyGdalItem, when it has one (MapError when it is not a plausible CE90).
+std::optional<double> stated_accuracy_of(GDALDataset& ds, const std::string& path);
 std::array<double, 6> geotransform_of(GDALDataset& ds, const std::string& path, const std::string& what);
 // crs_if_missing: e.g. "EPSG:2056" for a world file without .prj; empty = the file must carry one.
 std::shared_ptr<CrsTransforms> transforms_of(GDALDataset& ds, const std::string& path, const std::string& what,

@@ -29,7 +29,9 @@ class GdalTileProvider final : public TileProvider {
     bounds_ = detail::raster_bounds(gt_, *t_, width_, height_);
     levels_ = 1;
     while (levels_ < 12 && (std::max(width_, height_) >> levels_) >= 128) ++levels_;
+    accuracy_ce90_m_ = detail::stated_accuracy_of(*ds_, path);
   }
+  std::optional<double> stated_accuracy_ce90_m() const override { return accuracy_ce90_m_; }
 
   std::string description() const override { return path_; }
   GeoBounds bounds() const override { return bounds_; }
@@ -116,6 +118,7 @@ class GdalTileProvider final : public TileProvider {
   std::shared_ptr<detail::CrsTransforms> t_;
   double gsd0_ = 0.0;
   GeoBounds bounds_;
+  std::optional<double> accuracy_ce90_m_;
 };
 
 }  // namespace

@@ -42,6 +42,7 @@ GeoRaster GeoRaster::open(const std::string& path, const RasterOpenOptions& opti
     throw MapError("map '" + path + "': geotransform is not invertible");
   }
   r.gsd_m_ = native_gsd * std::sqrt(sx * sy);
+  r.accuracy_ce90_m_ = detail::stated_accuracy_of(*ds, path);
 
   GDALRasterIOExtraArg extra;
   INIT_RASTERIO_EXTRA_ARG(extra);

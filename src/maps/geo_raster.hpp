@@ -49,6 +49,7 @@ class GeoRaster final : public MapSource {
   double native_gsd_m() const override { return gsd_m_; }
   bool has_imagery_at(const geo::LatLon& p) const override { return valid_at_pixel(pixel_at(p)); }
   MapWindow window(const WindowRequest& request) const override;
+  std::optional<double> stated_accuracy_ce90_m() const override { return accuracy_ce90_m_; }
 
  private:
   GeoRaster() = default;
@@ -61,6 +62,7 @@ class GeoRaster final : public MapSource {
   std::shared_ptr<detail::CrsTransforms> transforms_;
   GeoBounds bounds_;
   double gsd_m_ = 0.0;
+  std::optional<double> accuracy_ce90_m_;
 };
 
 }  // namespace orthonav::maps

@@ -1,10 +1,11 @@
 // The imagery interface the satellite matcher uses: a georeferenced map that can cut a north-up
-// (or rotated) window at a requested ground resolution around a position. The GeoTIFF reader and,
-// later, the tile store implement it.
+// (or rotated) window at a requested ground resolution around a position, and says how accurate it
+// is where it states so. The GeoTIFF reader and the tile store implement it.
 #pragma once
 
 #include <cstdint>
 
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -65,6 +66,20 @@ class MapSource {
   virtual bool has_imagery_at(const geo::LatLon& p) const = 0;
   // Never throws for a request outside the map: the window's valid mask is then empty.
   virtual MapWindow window(const WindowRequest& request) const = 0;
+  // The imagery's stated horizontal accuracy, CE90 (90 % of points within this many metres of their
+  // true place), when the map carries one (kAccuracyMetadataKey / kAccuracyGdalItem). Every satellite
+  // fix inherits this georeference error, however many there are.
+  virtual std::optional<double> stated_accuracy_ce90_m() const { return std::nullopt; }
 };
+
+// Where a map states its accuracy: an MBTiles metadata row, a GDAL metadata item of the raster
+// (`gdal_edit.py -mo ORTHONAV_ACCURACY_CE90_M=6 map.tif`). Set by `orthonav maps fetch|import
+// --accuracy-ce90-m`; an import copies the raster's.
+inline constexpr const char* kAccuracyMetadataKey = "orthonav:accuracy_ce90_m";
+inline constexpr const char* kAccuracyGdalItem = "ORTHONAV_ACCURACY_CE90_M";
+// The stated value in metres; MapError naming `where` and the fix when it is not a number in (0, 1000).
+double parse_accuracy_ce90_m(const std::string& text, const std::string& where);
+// CE90 of a circular normal error is 2.146 sigma per axis (sqrt(-2 ln 0.1)).
+inline double ce90_to_sigma_per_axis_m(double ce90_m) { return ce90_m / 2.1459660262893472; }
 
 }  // namespace orthonav::maps

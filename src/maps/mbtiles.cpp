@@ -370,8 +370,12 @@ namespace {
 class MbtilesProvider final : public WebMercatorGrid {
  public:
   MbtilesProvider(std::unique_ptr<MbtilesStore> store, std::vector<int> zooms, std::vector<cv::Rect> ranges, double lat)
-      : WebMercatorGrid(std::move(zooms), std::move(ranges), lat), store_(std::move(store)) {}
+      : WebMercatorGrid(std::move(zooms), std::move(ranges), lat), store_(std::move(store)) {
+    if (const auto text = store_->metadata(kAccuracyMetadataKey))
+      accuracy_ce90_m_ = parse_accuracy_ce90_m(*text, "tile store '" + store_->path() + "' (metadata " + kAccuracyMetadataKey + ")");
+  }
   std::string description() const override { return store_->path(); }
+  std::optional<double> stated_accuracy_ce90_m() const override { return accuracy_ce90_m_; }
   std::optional<RawTile> read(const TileKey& key) const override {
     if (key.level < 0 || key.level >= level_count()) return std::nullopt;
     const int z = zoom_of(key.level);
@@ -385,6 +389,7 @@ class MbtilesProvider final : public WebMercatorGrid {
 
  private:
   std::unique_ptr<MbtilesStore> store_;
+  std::optional<double> accuracy_ce90_m_;
 };
 
 }  // namespace

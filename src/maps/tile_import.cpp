@@ -40,6 +40,8 @@ std::vector<uint8_t> encode_tile(const cv::Mat& bgr, const cv::Mat& valid, int j
 ImportReport import_raster(const std::string& raster_path, MbtilesStore& store, const ImportOptions& options) {
   // The raster is read through the tiled reader, so an orthophoto larger than RAM imports too.
   TiledMap map(open_gdal_tiles(raster_path), TiledMapOptions{size_t{128} << 20});
+  if (const auto ce90 = options.accuracy_ce90_m ? options.accuracy_ce90_m : map.stated_accuracy_ce90_m())
+    set_stated_accuracy(store, *ce90);
   const GeoBounds b = map.bounds();
   const double lat = b.center().lat_deg;
   ImportReport report;
@@ -145,6 +147,13 @@ void write_standard_metadata(MbtilesStore& store, const std::string& name, const
   if (!store.metadata("name")) store.set_metadata("name", name);
   if (!attribution.empty()) store.set_metadata("attribution", attribution);
   if (!description.empty()) store.set_metadata("description", description);
+}
+
+void set_stated_accuracy(MbtilesStore& store, double ce90_m) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3f", ce90_m);
+  parse_accuracy_ce90_m(std::isfinite(ce90_m) ? buf : "nan", "--accuracy-ce90-m");  // throws unless plausible
+  store.set_metadata(kAccuracyMetadataKey, buf);
 }
 
 }  // namespace orthonav::maps

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,9 @@ struct ImportOptions {
   int zoom = -1;          // -1: the finest zoom not finer than the raster's own resolution / 1.1
   int min_zoom = -1;      // overviews down to this zoom; -1: zoom - 4
   std::string capture_date = "unknown";  // ISO date of the survey, when the operator knows it
+  // The survey's stated horizontal accuracy (CE90, m), stored as kAccuracyMetadataKey; none: the
+  // raster's own kAccuracyGdalItem if it has one.
+  std::optional<double> accuracy_ce90_m;
   std::function<void(size_t done, size_t total)> on_progress;
 };
 
@@ -35,6 +39,9 @@ size_t build_overviews(MbtilesStore& store, int from_zoom, int min_zoom, const s
 // store's content; attribution and description when given.
 void write_standard_metadata(MbtilesStore& store, const std::string& name, const std::string& attribution,
                              const std::string& description);
+
+// Stores the survey's stated accuracy (CE90, m) as kAccuracyMetadataKey; MapError unless 0 < ce90 < 1000.
+void set_stated_accuracy(MbtilesStore& store, double ce90_m);
 
 std::string utc_now_iso8601();
 

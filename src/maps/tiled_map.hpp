@@ -57,6 +57,8 @@ class TileProvider {
   virtual void to_pixels(int level, const std::vector<geo::LatLon>& points, std::vector<cv::Point2d>& out) const = 0;
   // Reads one tile (disk I/O); nullopt where the store has none. Throws MapError on a read error.
   virtual std::optional<RawTile> read(const TileKey& key) const = 0;
+  // As MapSource::stated_accuracy_ce90_m: from the store's or the raster's metadata.
+  virtual std::optional<double> stated_accuracy_ce90_m() const { return std::nullopt; }
 };
 
 // The matcher's fine window is about the frame footprint / 400 (cpu_matcher): 1 m/px covers
@@ -97,6 +99,7 @@ class TiledMap final : public MapSource {
   double native_gsd_m() const override { return provider_->level_gsd_m(0); }
   bool has_imagery_at(const geo::LatLon& p) const override;
   MapWindow window(const WindowRequest& request) const override;
+  std::optional<double> stated_accuracy_ce90_m() const override { return provider_->stated_accuracy_ce90_m(); }
   // Resamples the map onto any grid whose pixels map smoothly to lat/lon (e.g. a web-mercator
   // tile), at about gsd_m ground metres per pixel.
   void sample(cv::Size size, const std::function<geo::LatLon(double u, double v)>& pixel_to_latlon, double gsd_m,

@@ -13,10 +13,11 @@ namespace orthonav::pipeline {
 namespace {
 using estimation::eskf::FusionOutcome;
 
-// The filter's configuration with the map's georeference error as its output's reference term.
-estimation::eskf::EskfConfig filter_config(const PipelineConfig& c, bool has_map) {
+// The filter's configuration with the map's georeference error as its output's reference term: the
+// map's own stated accuracy where it has one, else the configured default.
+estimation::eskf::EskfConfig filter_config(const PipelineConfig& c, const maps::MapSource* map) {
   estimation::eskf::EskfConfig e = c.eskf;
-  if (has_map) e.output.reference_sigma_m = std::max(e.output.reference_sigma_m, c.map_reference_sigma_m);
+  if (map) e.output.reference_sigma_m = std::max(e.output.reference_sigma_m, map_reference_sigma_m(c, *map));
   return e;
 }
 
@@ -25,10 +26,15 @@ bool accepted(FusionOutcome o) {
 }
 }  // namespace
 
+double map_reference_sigma_m(const PipelineConfig& c, const maps::MapSource& map) {
+  const auto ce90 = map.stated_accuracy_ce90_m();
+  return ce90 ? maps::ce90_to_sigma_per_axis_m(*ce90) : c.map_reference_sigma_m;
+}
+
 NavPipeline::NavPipeline(PipelineConfig config, std::shared_ptr<const maps::MapSource> map)
     : config_(std::move(config)),
       map_(std::move(map)),
-      filter_(filter_config(config_, map_ != nullptr)),
+      filter_(filter_config(config_, map_.get())),
       vo_(config_.camera, config_.vo),
       matcher_(config_.matcher),
       keyframes_(config_.keyframes),

@@ -58,7 +58,7 @@ struct PipelineConfig {
   // fixes it has (EskfConfig output.reference_sigma_m, set from this when there is a map). 2.5 m:
   // a stated 5 m CE90 (NAIP's 6 m at 95 %, commercial orthos 3-5 m CE90) as a per-axis sigma; a
   // datasheet-style value, not fitted to a flight.
-  double map_reference_sigma_m = 2.5;
+  double map_reference_sigma_m = 2.5;  // used when the map states no accuracy of its own
   estimation::eskf::EskfConfig eskf;
   vision::VoOptions vo;
   vision::CpuMatcherOptions matcher;
@@ -98,6 +98,10 @@ struct PipelineConfig {
   bool async_matching = false;
   std::size_t match_queue = 3;
 };
+
+// The map's georeference error per axis the filter's output carries: the map's stated CE90 as a
+// per-axis sigma where it states one, else PipelineConfig::map_reference_sigma_m.
+double map_reference_sigma_m(const PipelineConfig& c, const maps::MapSource& map);
 
 struct PipelineStats {
   long frames = 0;

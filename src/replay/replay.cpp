@@ -256,7 +256,11 @@ std::shared_ptr<const maps::MapSource> open_replay_map(const std::string& path) 
     if (const auto c = maps::MbtilesStore(path, maps::MbtilesStore::Mode::kReadOnly).corridor())
       map->preload_corridor(c->polyline, std::min(2000.0, c->buffer_m));
   }
-  spdlog::info("map: {}", map->description());
+  if (const auto ce90 = map->stated_accuracy_ce90_m())
+    spdlog::info("map: {} (stated accuracy CE90 {:.1f} m: reference sigma {:.2f} m per axis)", map->description(), *ce90,
+                 maps::ce90_to_sigma_per_axis_m(*ce90));
+  else
+    spdlog::info("map: {} (states no accuracy: the default reference sigma)", map->description());
   return map;
 }
 

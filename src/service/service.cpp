@@ -70,6 +70,12 @@ std::shared_ptr<const maps::TiledMap> open_mission_map(const ServiceConfig& cfg)
   maps::TiledMapOptions o;
   o.cache_budget_bytes = cfg.map_cache_mb << 20;
   auto map = maps::open_tiled_map(cfg.map, o);
+  if (const auto ce90 = map->stated_accuracy_ce90_m())
+    spdlog::info("service: map {}: stated accuracy CE90 {:.1f} m (reference sigma {:.2f} m per axis)", map->description(), *ce90,
+                 maps::ce90_to_sigma_per_axis_m(*ce90));
+  else
+    spdlog::info("service: map {} states no accuracy: reference sigma {:.2f} m per axis (the default)", map->description(),
+                 pipeline::PipelineConfig{}.map_reference_sigma_m);
   const MissionCorridor corridor = mission_corridor(cfg);
   if (corridor.polyline.empty()) {
     spdlog::warn("service: map {}: no flight plan (--plan) and no corridor in the store: tiles load from disk in flight",
