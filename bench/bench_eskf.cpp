@@ -1,6 +1,7 @@
 // ESKF cost on one core: IMU prediction (whole on_imu step and the covariance maths alone),
-// measurement updates (maths alone and through the filter), a 400 ms late fix with its replay,
-// the GPS_INPUT predictor call, and the history buffer's memory.
+// measurement updates (maths alone and through the filter), a 400 ms late fix with its replay, a
+// camera frame with and without the exposure window's wait, the GPS_INPUT predictor call, and the
+// history buffer's memory.
 #include <benchmark/benchmark.h>
 
 #include <random>
@@ -172,6 +173,42 @@ void BM_FixFused400MsLate(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_FixFused400MsLate);
+
+// One camera frame's worth of filter work at 3 fps: 67 IMU steps, a VO displacement and the next clone.
+// Arg 1: camera measurements wait until the IMU has passed their stamp by rate_window_s, then a replay
+// fuses them (the default); arg 0: fused at once (session 17's model). The difference is the wait's cost.
+void BM_CameraFrame(benchmark::State& state) {
+  const size_t n = 2000000;
+  static const Stream s = make_stream(n);
+  EskfConfig cfg;
+  if (state.range(0) == 0) cfg.camera_time.rate_window_s = 0.0;
+  Eskf f(cfg);
+  size_t k = 1;
+  double last = 0.0;
+  auto restart = [&] {
+    start(f);
+    k = 1;
+    warm(f, s, 2000, &k);
+    last = f.time_s();
+    f.mark_frame(last);
+  };
+  restart();
+  for (auto _ : state) {
+    if (k + 67 >= n) {
+      state.PauseTiming();
+      restart();
+      state.ResumeTiming();
+    }
+    for (int i = 0; i < 67; ++i, ++k) f.on_imu(s.t[k], s.gyro[k], s.accel[k]);
+    const double t = s.t[k - 1];
+    f.fuse_vo(last, t, Eigen::Vector2d(25.0 * (t - last), 0.0), 0.25 * Eigen::Matrix2d::Identity());
+    f.mark_frame(t);
+    last = t;
+  }
+  state.counters["replays_per_frame"] =
+      benchmark::Counter(static_cast<double>(f.counters().replays), benchmark::Counter::kAvgIterations);
+}
+BENCHMARK(BM_CameraFrame)->Arg(1)->Arg(0);
 
 void BM_PredictorForGpsInput(benchmark::State& state) {
   Eskf f;
