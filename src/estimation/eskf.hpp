@@ -294,6 +294,11 @@ class Eskf {
   void apply(Core& c, MeasurementRecord& r);
   void replay_from(int64_t epoch);
   void flush_pending(double t_limit_s, bool inclusive);
+  // Puts a record ahead of the IMU (pending_) or waiting for it (held_) into its queue: kQueued.
+  FusionOutcome queue(MeasurementLog& q, MeasurementRecord& r);
+  // The epoch a record stamped t_s is fused at, or -1 when no checkpoint and IMU reach back that far.
+  int64_t replayable_epoch(double t_s) const;
+  void count_too_late(double t_s);
   void prune();
 
   FusionOutcome apply_attitude(Core& c, const MeasurementRecord& r, bool first);

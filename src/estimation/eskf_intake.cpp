@@ -110,30 +110,11 @@ FusionOutcome Eskf::submit(MeasurementRecord r) {
     clock.t_s = r.t_s;
     advance(clock);
   }
-  if (waits_for_rate(r) && r.t_s + config_.camera_time.rate_window_s > core_.t_s) {
-    if (held_.full()) {
-      ++counters_.queue_overflow;
-      return FusionOutcome::kRejectedInvalid;
-    }
-    r.epoch = std::numeric_limits<int64_t>::max();  // sorted by time among the held
-    held_.insert(r);
-    return FusionOutcome::kQueued;
-  }
-  if (r.t_s > core_.t_s) {
-    if (pending_.full()) {
-      ++counters_.queue_overflow;
-      return FusionOutcome::kRejectedInvalid;
-    }
-    r.epoch = std::numeric_limits<int64_t>::max();  // sorted by time among the pending
-    pending_.insert(r);
-    return FusionOutcome::kQueued;
-  }
-  const int64_t epoch = imu_.floor_epoch(r.t_s);
-  int64_t cp_epoch = -1;
-  if (core_.t_s - r.t_s > config_.history_s || epoch < 0 || !checkpoints_.at_or_before(epoch, &cp_epoch) ||
-      !imu_.contains(cp_epoch)) {
-    ++counters_.too_late;
-    emit(r.t_s, EventType::kMeasurementTooLate, AidKind::kCount, core_.t_s - r.t_s);
+  if (waits_for_rate(r) && r.t_s + config_.camera_time.rate_window_s > core_.t_s) return queue(held_, r);
+  if (r.t_s > core_.t_s) return queue(pending_, r);
+  const int64_t epoch = core_.t_s - r.t_s > config_.history_s ? -1 : replayable_epoch(r.t_s);
+  if (epoch < 0) {
+    count_too_late(r.t_s);
     return FusionOutcome::kRejectedTooLate;
   }
   r.epoch = epoch;
@@ -147,6 +128,28 @@ FusionOutcome Eskf::submit(MeasurementRecord r) {
   after_live_change();
   const MeasurementRecord* done = log_.find_seq(r.seq);
   return done ? done->outcome : FusionOutcome::kNone;
+}
+
+FusionOutcome Eskf::queue(MeasurementLog& q, MeasurementRecord& r) {
+  if (q.full()) {
+    ++counters_.queue_overflow;
+    return FusionOutcome::kRejectedInvalid;
+  }
+  r.epoch = std::numeric_limits<int64_t>::max();  // sorted by time among the queued
+  q.insert(r);
+  return FusionOutcome::kQueued;
+}
+
+int64_t Eskf::replayable_epoch(double t_s) const {
+  const int64_t epoch = imu_.floor_epoch(t_s);
+  int64_t cp_epoch = -1;
+  if (epoch < 0 || !checkpoints_.at_or_before(epoch, &cp_epoch) || !imu_.contains(cp_epoch)) return -1;
+  return epoch;
+}
+
+void Eskf::count_too_late(double t_s) {
+  ++counters_.too_late;
+  emit(t_s, EventType::kMeasurementTooLate, AidKind::kCount, core_.t_s - t_s);
 }
 
 void Eskf::flush_pending(double t_limit_s, bool inclusive) {
@@ -183,11 +186,9 @@ void Eskf::release_held() {
   while (held_.size() > 0 && held_[0].t_s + config_.camera_time.rate_window_s <= core_.t_s) {
     MeasurementRecord r = held_[0];
     held_.drop_oldest();
-    const int64_t epoch = imu_.floor_epoch(r.t_s);
-    int64_t cp_epoch = -1;
-    if (epoch < 0 || !checkpoints_.at_or_before(epoch, &cp_epoch) || !imu_.contains(cp_epoch)) {
-      ++counters_.too_late;
-      emit(r.t_s, EventType::kMeasurementTooLate, AidKind::kCount, core_.t_s - r.t_s);
+    const int64_t epoch = replayable_epoch(r.t_s);
+    if (epoch < 0) {
+      count_too_late(r.t_s);
       continue;
     }
     r.epoch = epoch;
