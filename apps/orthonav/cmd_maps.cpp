@@ -109,9 +109,10 @@ void add_fetch(CLI::App* group, Action& action) {
   cmd->add_option("--stall-s", opts->stall_s, "drop a request that sends nothing for this long")->default_val(10.0);
   cmd->add_option("--backoff-s", opts->backoff_base_s, "first retry delay (doubles, with jitter)")->default_val(0.5);
   auto ce90 = std::make_shared<double>(0.0);
-  cmd->add_option("--accuracy-ce90-m", *ce90, "the imagery's stated horizontal accuracy, CE90 in metres (the provider's)");
-  cmd->callback([&action, a, source, key, out, profiles, min_zoom, opts, rate, connections, ce90] {
-    action = [a, source, key, out, profiles, min_zoom, opts, rate, connections, ce90] {
+  const CLI::Option* ce90_given =
+      cmd->add_option("--accuracy-ce90-m", *ce90, "the imagery's stated horizontal accuracy, CE90 in metres (the provider's)");
+  cmd->callback([&action, a, source, key, out, profiles, min_zoom, opts, rate, connections, ce90, ce90_given] {
+    action = [a, source, key, out, profiles, min_zoom, opts, rate, connections, ce90, ce90_given] {
       tilefetch::TileSource src = tilefetch::resolve_source(*source, *profiles);
       if (*rate > 0) src.requests_per_s = *rate;
       if (*connections > 0) src.max_connections = *connections;
@@ -124,7 +125,7 @@ void add_fetch(CLI::App* group, Action& action) {
       const auto line = plan_polyline(a->plan);
       const auto tiles = maps::corridor_tiles(line, a->buffer_m, a->zoom);
       maps::MbtilesStore store(*out, maps::MbtilesStore::Mode::kReadWrite);
-      if (*ce90 != 0.0) maps::set_stated_accuracy(store, *ce90);
+      if (ce90_given->count() > 0) maps::set_stated_accuracy(store, *ce90);
       std::vector<int> zooms;
       const int lowest = *min_zoom >= 0 ? *min_zoom : std::max(0, a->zoom - 4);
       for (int z = a->zoom; z >= lowest; --z) zooms.push_back(z);
@@ -185,13 +186,14 @@ void add_import(CLI::App* group, Action& action) {
   cmd->add_option("--min-zoom", o->min_zoom, "overviews down to this zoom (default: zoom - 4)");
   cmd->add_option("--capture-date", o->capture_date, "survey date (YYYY-MM-DD) stored with every tile");
   auto ce90 = std::make_shared<double>(0.0);
-  cmd->add_option("--accuracy-ce90-m", *ce90,
-                  "the survey's stated horizontal accuracy, CE90 in metres (default: the raster's ORTHONAV_ACCURACY_CE90_M)");
-  cmd->callback([&action, in, out, o, ce90] {
-    action = [in, out, o, ce90] {
+  const CLI::Option* ce90_given = cmd->add_option(
+      "--accuracy-ce90-m", *ce90,
+      "the survey's stated horizontal accuracy, CE90 in metres (default: the raster's ORTHONAV_ACCURACY_CE90_M)");
+  cmd->callback([&action, in, out, o, ce90, ce90_given] {
+    action = [in, out, o, ce90, ce90_given] {
       maps::MbtilesStore store(*out, maps::MbtilesStore::Mode::kReadWrite);
       maps::ImportOptions opts = *o;
-      if (*ce90 != 0.0) opts.accuracy_ce90_m = *ce90;
+      if (ce90_given->count() > 0) opts.accuracy_ce90_m = *ce90;
       const bool tty = isatty(STDERR_FILENO) != 0;
       opts.on_progress = [tty](size_t done, size_t total) {
         std::fprintf(stderr, tty ? "\rimport: %zu/%zu tiles   " : "import: %zu/%zu tiles\n", done, total);

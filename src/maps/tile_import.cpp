@@ -152,7 +152,7 @@ void write_standard_metadata(MbtilesStore& store, const std::string& name, const
 void set_stated_accuracy(MbtilesStore& store, double ce90_m) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.3f", ce90_m);
-  parse_accuracy_ce90_m(std::isfinite(ce90_m) ? buf : "nan", "--accuracy-ce90-m");  // throws unless plausible
+  parse_accuracy_ce90_m(buf, "--accuracy-ce90-m");  // throws unless plausible ("nan", "inf", "0.000" included)
   store.set_metadata(kAccuracyMetadataKey, buf);
 }
 
