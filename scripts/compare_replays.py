@@ -3,7 +3,8 @@
 #   scripts/compare_replays.py BEFORE_TAG AFTER_TAG SET_DIR...
 # reads each run's RUN.replay_TAG.log (scripts/eval_flights.sh --replay-with BIN TAG SET_DIR) and prints,
 # per flight, median (worst) over the runs that have both: within 20 m, median error, max, calibration,
-# fixes and fixes fused more than 30 m off. TAG "plain" is RUN.replay.log.
+# fixes and fixes fused more than 30 m off; then the runs at >= 95 % and the paired better/worse counts.
+# TAG "plain" is RUN.replay.log.
 import re, sys, glob, os, statistics as st
 bt, at = sys.argv[1], sys.argv[2]
 def parse(f):
@@ -41,3 +42,8 @@ for f, rs in rows.items():
     print(f'| {f} | {len(rs)} | {cell("w20", min)} % | {cell("med", max)} m | {mx} m | {c} % | {fx} | {ff} |')
     for r in rs: tot[0] += r[0]['w20'] >= 95; tot[1] += r[1]['w20'] >= 95
 print(f'runs >= 95 % within 20 m: {tot[0]} -> {tot[1]} of {sum(len(r) for r in rows.values())}')
+# Paired, run by run: better / worse by more than 0.5 point within 20 m, and by more than 0.2 m of median error.
+pairs = [r for rs in rows.values() for r in rs]
+w_up = sum(a['w20'] > b['w20'] + 0.5 for b, a in pairs); w_dn = sum(a['w20'] < b['w20'] - 0.5 for b, a in pairs)
+m_up = sum(a['med'] < b['med'] - 0.2 for b, a in pairs); m_dn = sum(a['med'] > b['med'] + 0.2 for b, a in pairs)
+print(f'paired: within 20 m better in {w_up}, worse in {w_dn}; median error better in {m_up}, worse in {m_dn} (of {len(pairs)})')
