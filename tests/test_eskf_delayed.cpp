@@ -241,6 +241,60 @@ TEST(EskfDelayed, NoHeapAllocationPerStepOrUpdate) {
   EXPECT_GT(filter.aid(AidKind::kSatellite).n_fused, 5u);
 }
 
+TEST(EskfDelayed, AQueuedCameraFixReportsTheGatesDecisionWhenTheImuPassesIt) {
+  // GIVEN a filter whose IMU has just reached a frame's stamp t, and two camera fixes (lever > 0)
+  // for it that arrive at once: one at the true position, one 400 m off with a 3 m sigma
+  const Flight f = generate(straight(4.0));
+  Eskf filter(matched_config());
+  fly(filter, f, f.imu, 2.0);
+  const double t = filter.time_s(), w = filter.config().camera_time.rate_window_s;
+  const geo::LocalFrame frame({46.8, 10.2, 500.0});
+  const auto at = [&](const Eigen::Vector2d& ne) {
+    const geo::LatLonAlt p = frame.from_ned({ne.x(), ne.y(), 0.0});
+    return geo::LatLon{p.lat_deg, p.lon_deg};
+  };
+  const Eigen::Vector2d truth = f.at(t).p_ned_m.head<2>();
+  const Eigen::Matrix2d r = 9.0 * Eigen::Matrix2d::Identity();
+  const CameraPointing camera{500.0, false};
+  ASSERT_EQ(filter.fuse_satellite(t, at(truth), r, camera), FusionOutcome::kQueued);
+  const uint64_t good = filter.last_submitted_seq();
+  ASSERT_EQ(filter.fuse_satellite(t, at(truth + Eigen::Vector2d(400.0, 0.0)), r, camera), FusionOutcome::kQueued);
+  const uint64_t wrong = filter.last_submitted_seq();
+  ASSERT_NE(good, wrong);
+  std::vector<QueuedOutcome> decided;
+  auto feed = [&](double until_s) {
+    for (const Sample& s : f.imu)
+      if (s.t_s > filter.time_s() && s.t_s <= until_s) filter.on_imu(s.t_s, s.gyro_radps, s.accel_mps2);
+  };
+  // WHEN the IMU has not yet covered t + rate_window_s, nothing is decided...
+  feed(t + w - 0.01);
+  EXPECT_EQ(filter.take_queued_outcomes(decided), 0u);
+  // ...and once it has
+  feed(t + w + 0.01);
+  filter.take_queued_outcomes(decided);
+  // THEN each fix's outcome comes back under its ticket: the true one fused, the wrong one gated out
+  const auto outcome_of = [&](uint64_t seq) {
+    for (const QueuedOutcome& d : decided)
+      if (d.seq == seq) return d.outcome;
+    return FusionOutcome::kNone;
+  };
+  EXPECT_EQ(outcome_of(good), FusionOutcome::kFused);
+  EXPECT_EQ(outcome_of(wrong), FusionOutcome::kRejectedGate);
+  // ...once: a later replay through them does not report them again
+  decided.clear();
+  const double late = filter.time_s() - 0.3;
+  filter.fuse_position_ne(late, f.at(late).p_ned_m.head<2>(), 16.0 * Eigen::Matrix2d::Identity());
+  EXPECT_EQ(filter.take_queued_outcomes(decided), 0u);
+  // AND a restart drops what was still queued with its outcome
+  ASSERT_EQ(filter.fuse_satellite(filter.time_s(), at(truth), r, camera), FusionOutcome::kQueued);
+  const uint64_t dropped = filter.last_submitted_seq();
+  fly(filter, f, f.imu, 0.5);
+  decided.clear();
+  filter.take_queued_outcomes(decided);
+  EXPECT_EQ(outcome_of(dropped), FusionOutcome::kNone);
+  EXPECT_EQ(filter.aid(AidKind::kSatellite).n_received, 0u);
+}
+
 TEST(ImuRing, MeanGyroHoldsEachSampleUntilTheNext) {
   // GIVEN samples of 1, 3 and 5 rad/s about x at 0, 10 and 30 ms, and an epoch without one at 20 ms
   ImuRing ring;

@@ -46,6 +46,7 @@ Eskf::Eskf(EskfConfig config) : config_(config), predictor_(config.output) {
   reanchor_threshold_ = chi2_quantile(2.0 * (std::max(2, config_.integrity.reanchor_consistent_fixes) - 1),
                                       config_.integrity.reanchor_consistency_probability);
   events_.resize(kEventCapacity);
+  queued_outcomes_.resize(2 * static_cast<size_t>(std::max(4, config_.max_pending_records)));
   const int every = std::max(1, config_.checkpoint_every);
   imu_capacity_ =
       static_cast<size_t>(std::ceil(std::max(0.1, config_.history_s) * std::max(10.0, config_.max_imu_rate_hz))) +
@@ -142,6 +143,7 @@ void Eskf::initialize(const InitialFix& fix) {
   log_.reset(static_cast<size_t>(std::max(16, config_.max_log_records)));
   pending_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
   held_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
+  queued_head_ = queued_count_ = 0;  // what was queued is gone with the queues
   checkpoints_.reset(checkpoint_slots_, checkpoints_.every());
   ImuRecord start;
   start.t_s = fix.t_s;

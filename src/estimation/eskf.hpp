@@ -161,6 +161,14 @@ struct FilterCounters {
   uint64_t replay_steps = 0;
   uint64_t max_replay_steps = 0;
   uint64_t events_dropped = 0;
+  uint64_t queued_outcomes_dropped = 0;  // not taken before the next 2 * max_pending_records
+};
+
+// What became of a measurement that submit answered kQueued (seq: last_submitted_seq() then): the
+// outcome of its first fusion, or kRejectedTooLate when the history no longer reached it.
+struct QueuedOutcome {
+  uint64_t seq = 0;
+  FusionOutcome outcome = FusionOutcome::kNone;
 };
 
 struct DriftStatus {
@@ -250,6 +258,12 @@ class Eskf {
   const EskfConfig& config() const { return config_; }
   // Moves the events since the last call into `out` (appends); returns how many.
   size_t poll_events(std::vector<FilterEvent>& out);
+  // The sequence number the last measurement submitted got: a kQueued answer's ticket.
+  uint64_t last_submitted_seq() const { return next_seq_ - 1; }
+  // Moves the outcomes of queued measurements decided since the last call into `out` (appends, in
+  // the order decided); returns how many. A caller that acts on a measurement's acceptance (the
+  // pipeline's re-localization) waits for this instead of taking kQueued as accepted.
+  size_t take_queued_outcomes(std::vector<QueuedOutcome>& out);
   // Thread-safe: the GPS_INPUT loop's view.
   const OutputPredictor& predictor() const { return predictor_; }
   size_t history_memory_bytes() const;
@@ -299,6 +313,7 @@ class Eskf {
   // The epoch a record stamped t_s is fused at, or -1 when no checkpoint and IMU reach back that far.
   int64_t replayable_epoch(double t_s) const;
   void count_too_late(double t_s);
+  void record_queued_outcome(uint64_t seq, FusionOutcome outcome);
   void prune();
 
   FusionOutcome apply_attitude(Core& c, const MeasurementRecord& r, bool first);
@@ -353,6 +368,8 @@ class Eskf {
   bool last_valid_ = false;
   std::vector<FilterEvent> events_;  // bounded ring (capacity fixed at construction)
   size_t events_head_ = 0, events_count_ = 0;
+  std::vector<QueuedOutcome> queued_outcomes_;  // bounded ring (2 * max_pending_records, fixed at construction)
+  size_t queued_head_ = 0, queued_count_ = 0;
   OutputPredictor predictor_;
 };
 

@@ -83,6 +83,8 @@ class EskfEstimator final : public Estimator {
   const eskf::Eskf& filter() const { return filter_; }
   eskf::DriftStatus drift() const { return filter_.drift(); }
   size_t poll_events(std::vector<eskf::FilterEvent>& out) { return filter_.poll_events(out); }
+  // What became of measurements the on_* calls answered kQueued (eskf::Eskf::take_queued_outcomes).
+  size_t take_queued_outcomes(std::vector<eskf::QueuedOutcome>& out) { return filter_.take_queued_outcomes(out); }
 
  private:
   eskf::Eskf filter_;

@@ -32,6 +32,7 @@ void Eskf::apply(Core& c, MeasurementRecord& r) {
     case RecordKind::kHeading: o = apply_heading(c, r, first); break;
   }
   r.outcome = o;
+  if (first && r.queued) record_queued_outcome(r.seq, o);
 }
 
 template <int M>

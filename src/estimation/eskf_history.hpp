@@ -122,6 +122,7 @@ struct MeasurementRecord {
   RecordKind kind = RecordKind::kClone;
   uint64_t seq = 0;         // arrival order (last tie-break)
   bool processed = false;   // events are reported the first time only
+  bool queued = false;      // submit answered kQueued: its first outcome is reported (QueuedOutcome)
   FusionOutcome outcome = FusionOutcome::kNone;
   Eigen::Vector3d z = Eigen::Vector3d::Zero();      // rpy rad | alt m | lat, lon deg | VO d_ne m, heading offset rad | yaw rad
   Eigen::Matrix2d r = Eigen::Matrix2d::Zero();      // 2x2 covariance (NE models), m^2 | (0,0): yaw variance, rad^2

@@ -102,6 +102,7 @@ FusionOutcome Eskf::submit(MeasurementRecord r) {
   }
   r.seq = next_seq_++;
   r.processed = false;
+  r.queued = false;
   r.outcome = FusionOutcome::kNone;
   t_last_input_s_ = std::max(t_last_input_s_, r.t_s);
   if (r.t_s - core_.t_s > config_.imu_wait_s) {
@@ -136,6 +137,7 @@ FusionOutcome Eskf::queue(MeasurementLog& q, MeasurementRecord& r) {
     return FusionOutcome::kRejectedInvalid;
   }
   r.epoch = std::numeric_limits<int64_t>::max();  // sorted by time among the queued
+  r.queued = true;
   q.insert(r);
   return FusionOutcome::kQueued;
 }
@@ -150,6 +152,24 @@ int64_t Eskf::replayable_epoch(double t_s) const {
 void Eskf::count_too_late(double t_s) {
   ++counters_.too_late;
   emit(t_s, EventType::kMeasurementTooLate, AidKind::kCount, core_.t_s - t_s);
+}
+
+void Eskf::record_queued_outcome(uint64_t seq, FusionOutcome outcome) {
+  const size_t n = queued_outcomes_.size();
+  if (queued_count_ == n) {  // nobody is taking them: the oldest goes
+    queued_head_ = (queued_head_ + 1) % n;
+    --queued_count_;
+    ++counters_.queued_outcomes_dropped;
+  }
+  queued_outcomes_[(queued_head_ + queued_count_) % n] = {seq, outcome};
+  ++queued_count_;
+}
+
+size_t Eskf::take_queued_outcomes(std::vector<QueuedOutcome>& out) {
+  const size_t n = queued_count_;
+  for (size_t i = 0; i < n; ++i) out.push_back(queued_outcomes_[(queued_head_ + i) % queued_outcomes_.size()]);
+  queued_head_ = queued_count_ = 0;
+  return n;
 }
 
 void Eskf::flush_pending(double t_limit_s, bool inclusive) {
@@ -189,6 +209,7 @@ void Eskf::release_held() {
     const int64_t epoch = replayable_epoch(r.t_s);
     if (epoch < 0) {
       count_too_late(r.t_s);
+      record_queued_outcome(r.seq, FusionOutcome::kRejectedTooLate);
       continue;
     }
     r.epoch = epoch;
