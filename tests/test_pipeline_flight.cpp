@@ -188,3 +188,43 @@ TEST(PipelineFlight, TheFiltersTiltKeepsVoSteadierThanOneAhrsSample) {
   EXPECT_LT(filter.max_m, 0.8 * ahrs.max_m);
   EXPECT_GE(filter.calib_2x, 0.85);
 }
+
+TEST(PipelineFlight, AFastFixCountsAsFusedOnlyOnceTheFiltersGateHasTakenIt) {
+  // GIVEN fixes that reach the filter 30 ms after their frame (a fast matcher), before the IMU has
+  // passed the exposure they wait for, and a gate tightened to pass only 5 % of consistent fixes
+  // so that many of them are refused when the filter decides
+  const fs::path dir = fs::temp_directory_path() / ("orthonav_fast_fix_" + std::to_string(::getpid()));
+  sim::SimConfig cfg = ftan_flight(23, 40.0, dir / "dataset");
+  sim::simulate(cfg);
+  const dataset::Dataset ds = dataset::load_dataset(dir / "dataset");
+  pipeline::PipelineConfig pc;
+  pc.camera = ds.flight.camera;
+  pc.ground_elevation_m = ds.flight.ground_elevation_m;
+  pc.match_latency_s = 0.03;
+  ASSERT_LT(pc.match_latency_s, pc.eskf.camera_time.rate_window_s);
+  pc.eskf.sat.aid.gate_probability = 0.05;
+  pipeline::NavPipeline nav(pc, maps::open_tiled_map(ds.map_path().string()));
+  replay::run(ds, nav);
+  const auto& st = nav.stats();
+  const auto& sat = nav.filter().filter().aid(estimation::eskf::AidKind::kSatellite);
+  long attempts_fused = 0, rejected_events = 0;
+  for (const auto& a : nav.match_attempts()) attempts_fused += a.fused;
+  for (const auto& e : nav.take_events()) rejected_events += e.kind == pipeline::PipelineEvent::Kind::kFixRejected;
+  std::printf("[fast fix] %ld fixes: the pipeline counts %ld fused, %ld rejected; the filter fused (or reset on) %u, "
+              "gated out %u, other %u; VO %ld valid, %ld fused, %ld rejected\n",
+              st.matches_ok, st.fixes_fused, st.fixes_rejected, sat.n_fused, sat.n_rejected_gate, sat.n_rejected_other,
+              st.vo_valid, st.vo_fused, st.vo_rejected);
+  // THEN the gate refused some of them, and the pipeline counts as fused exactly what the filter fused
+  EXPECT_GE(st.fixes_rejected, 3);
+  EXPECT_GE(st.fixes_fused, 1);
+  EXPECT_EQ(st.fixes_fused, static_cast<long>(sat.n_fused));
+  EXPECT_EQ(attempts_fused, st.fixes_fused);
+  // ...reports every refusal to the operator, and has an outcome for every fix but the one still waiting at the end
+  EXPECT_EQ(rejected_events, st.fixes_rejected);
+  EXPECT_GE(st.fixes_fused + st.fixes_rejected, st.matches_ok - 1);
+  EXPECT_LE(st.fixes_rejected, static_cast<long>(sat.n_rejected_gate + sat.n_rejected_other));
+  // ...and VO's count is the filter's decision too
+  EXPECT_GE(st.vo_fused + st.vo_rejected, st.vo_valid - 1);
+  EXPECT_GT(st.vo_fused, 0.8 * st.vo_valid);
+  fs::remove_all(dir);
+}

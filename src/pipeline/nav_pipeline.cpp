@@ -21,9 +21,8 @@ estimation::eskf::EskfConfig filter_config(const PipelineConfig& c, const maps::
   return e;
 }
 
-bool accepted(FusionOutcome o) {
-  return o == FusionOutcome::kFused || o == FusionOutcome::kQueued || o == FusionOutcome::kReset;
-}
+// kQueued is not accepted yet: the filter decides when the IMU has passed the record (settle_queued).
+bool accepted(FusionOutcome o) { return o == FusionOutcome::kFused || o == FusionOutcome::kReset; }
 }  // namespace
 
 double map_reference_sigma_m(const PipelineConfig& c, const maps::MapSource& map) {
@@ -86,9 +85,38 @@ std::string NavPipeline::name() const {
   return map_ ? "eskf + visual odometry + satellite matching (" + matcher_.name() + ")" : "eskf + visual odometry";
 }
 
-void NavPipeline::initialize(const estimation::InitialFix& fix) { filter_.initialize(fix); }
+void NavPipeline::initialize(const estimation::InitialFix& fix) {
+  filter_.initialize(fix);
+  // The filter dropped what it had queued: those fixes were never fused.
+  for (const auto& [seq, a] : awaiting_)
+    if (a.kind == Awaiting::Kind::kFix) finish_fix(a.meta, a.attempt, a.rotation_deg, FusionOutcome::kRejectedInvalid, fix.t_s);
+  awaiting_.clear();
+}
 
-void NavPipeline::on_imu(const estimation::ImuInput& imu) { filter_.on_imu(imu); }
+void NavPipeline::on_imu(const estimation::ImuInput& imu) {
+  filter_.on_imu(imu);
+  settle_queued(imu.t_s);
+  // In line (replay): a result lands match_latency_s after its frame, as the worker's would in
+  // flight, not at the next frame.
+  if (!pending_.empty() && pending_.front().deliver_at_s <= imu.t_s) deliver_due_fixes(imu.t_s);
+}
+
+void NavPipeline::settle_queued(double t_s) {
+  if (awaiting_.empty()) return;
+  decided_.clear();
+  filter_.take_queued_outcomes(decided_);
+  for (const auto& d : decided_) {
+    const auto it = awaiting_.find(d.seq);
+    if (it == awaiting_.end()) continue;  // a clone, or a record the pipeline does not follow
+    const Awaiting a = it->second;
+    awaiting_.erase(it);
+    switch (a.kind) {
+      case Awaiting::Kind::kVo: accepted(d.outcome) ? ++stats_.vo_fused : ++stats_.vo_rejected; break;
+      case Awaiting::Kind::kHeading: stats_.heading_updates += accepted(d.outcome); break;
+      case Awaiting::Kind::kFix: finish_fix(a.meta, a.attempt, a.rotation_deg, d.outcome, t_s); break;
+    }
+  }
+}
 
 void NavPipeline::on_attitude(const estimation::AttitudeInput& att) {
   filter_.on_attitude(att);
@@ -168,7 +196,8 @@ void NavPipeline::on_frame(const CameraFrame& frame) {
       // The bias used at t1 stands for the pair's: it changes by far less than its sigma per frame.
       const double offset = config_.correct_heading ? heading_offset_rad() : 0.0;
       const auto outcome = filter_.on_vo({vo.t0_s, vo.t1_s, vo.displacement_ne_m, vo.cov_ne_m2, offset, lever_m});
-      accepted(outcome) ? ++stats_.vo_fused : ++stats_.vo_rejected;
+      if (outcome == FusionOutcome::kQueued) awaiting_[filter_.filter().last_submitted_seq()] = {};
+      else accepted(outcome) ? ++stats_.vo_fused : ++stats_.vo_rejected;
     }
     reloc_.on_vo(frame.t_s, vo.tracking_lost);
   }
@@ -335,7 +364,6 @@ std::size_t NavPipeline::record_attempt(const RequestMeta& m, const vision::Sate
 }
 
 void NavPipeline::handle_result(const RequestMeta& m, std::size_t attempt, vision::SatelliteFix fix, double t_s) {
-  bool fused = false;
   if (!fix.ok) {
     if (auto voted = vote(attempts_[attempt])) {
       ++stats_.voted_fixes;
@@ -349,30 +377,46 @@ void NavPipeline::handle_result(const RequestMeta& m, std::size_t attempt, visio
   } else {
     candidates_.clear();
   }
-  if (fix.ok) {
-    ++stats_.matches_ok;
-    const auto outcome =
-        filter_.on_sat_fix({fix.t_frame_s, fix.position, fix.cov_ne_m2, m.height_agl_m, m.tilt_from_filter});
-    fused = accepted(outcome);
-    fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
-    attempts_[attempt].fused = fused;
-    // A fused fix measured the true heading: the yaw the request carried plus the rotation the
-    // matcher found left between the orthorectified frame and the map.
-    if (fused && config_.correct_heading && std::isfinite(fix.diag.rotation_deg)) {
-      const double yaw = geo::wrap_pi(m.yaw_given_rad + fix.diag.rotation_deg * std::numbers::pi / 180.0);
-      if (accepted(filter_.on_heading({fix.t_frame_s, yaw, config_.matcher_yaw_sigma_rad})))
-        ++stats_.heading_updates;
-    }
-    if (!fused) {
-      char text[96];
-      std::snprintf(text, sizeof text, "fix at t=%.1f s rejected: %s", fix.t_frame_s, to_string(outcome));
-      events_.push_back({PipelineEvent::Kind::kFixRejected, t_s, text});
-    }
+  if (!fix.ok) {
+    reloc_.on_result(m.keyframe_id, false, t_s);
+    return;
+  }
+  ++stats_.matches_ok;
+  const auto outcome =
+      filter_.on_sat_fix({fix.t_frame_s, fix.position, fix.cov_ne_m2, m.height_agl_m, m.tilt_from_filter});
+  if (outcome == FusionOutcome::kQueued) {
+    // Here before the IMU has passed its exposure (a fast match): the gate decides later.
+    awaiting_[filter_.filter().last_submitted_seq()] = {Awaiting::Kind::kFix, m, attempt, fix.diag.rotation_deg};
+    return;
+  }
+  finish_fix(m, attempt, fix.diag.rotation_deg, outcome, t_s);
+}
+
+void NavPipeline::finish_fix(const RequestMeta& m, std::size_t attempt, double rotation_deg, FusionOutcome outcome,
+                             double t_s) {
+  const bool fused = accepted(outcome);
+  fused ? ++stats_.fixes_fused : ++stats_.fixes_rejected;
+  attempts_[attempt].fused = fused;
+  // A fused fix measured the true heading: the yaw the request carried plus the rotation the
+  // matcher found left between the orthorectified frame and the map.
+  if (fused && config_.correct_heading && std::isfinite(rotation_deg)) {
+    const double yaw = geo::wrap_pi(m.yaw_given_rad + rotation_deg * std::numbers::pi / 180.0);
+    const auto heading = filter_.on_heading({m.t_frame_s, yaw, config_.matcher_yaw_sigma_rad});
+    if (heading == FusionOutcome::kQueued)
+      awaiting_[filter_.filter().last_submitted_seq()] = {Awaiting::Kind::kHeading, {}, 0, 0.0};
+    else
+      stats_.heading_updates += accepted(heading);
+  }
+  if (!fused) {
+    char text[96];
+    std::snprintf(text, sizeof text, "fix at t=%.1f s rejected: %s", m.t_frame_s, to_string(outcome));
+    events_.push_back({PipelineEvent::Kind::kFixRejected, t_s, text});
   }
   reloc_.on_result(m.keyframe_id, fused, t_s);
 }
 
 void NavPipeline::deliver_due_fixes(double t_s) {
+  settle_queued(t_s);
   if (worker_) {
     for (vision::MatchOutcome& o : worker_->poll()) {
       const auto it = in_flight_.find(o.id);

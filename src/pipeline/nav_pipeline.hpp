@@ -111,7 +111,7 @@ struct PipelineStats {
   long budget_capped = 0;     // search keyframes planned with fewer regions than usual for the same reason
   long texture_rejected = 0;  // keyframes failed without matching: the frame had too little texture
   long yaw_hypotheses = 0;    // coarse headings the matcher correlated, over all requests
-  long vo_fused = 0, vo_rejected = 0;  // fused: accepted or waiting for the IMU past its exposure (the filter gates it then)
+  long vo_fused = 0, vo_rejected = 0;  // counted when the filter decides (a VO record waits for the IMU past its exposure)
   long keyframes = 0, matches_tried = 0, matches_ok = 0;
   long fixes_fused = 0, fixes_rejected = 0;
   long relocalization_requests = 0;
@@ -236,6 +236,13 @@ class NavPipeline final : public Navigator {
     vision::SatelliteFix fix;
   };
   void deliver_due_fixes(double t_s);
+  // A fix the filter has decided on (fused, reset, rejected): counts, the matcher's heading, the
+  // operator event, and the re-localization search's outcome.
+  void finish_fix(const RequestMeta& m, std::size_t attempt, double rotation_deg,
+                  estimation::eskf::FusionOutcome outcome, double t_s);
+  // Settles the measurements the filter queued (camera records wait for the IMU past their
+  // exposure) as the filter decides them.
+  void settle_queued(double t_s);
   std::size_t record_attempt(const RequestMeta& m, const vision::SatelliteFix& fix);
   void handle_result(const RequestMeta& m, std::size_t attempt, vision::SatelliteFix fix, double t_s);
   void maybe_match(const CameraFrame& frame, bool vo_lost, double cell_coverage);
@@ -264,6 +271,16 @@ class NavPipeline final : public Navigator {
   std::optional<FilterTilt> filter_tilt_;  // the filter's roll/pitch at attitude_'s time
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;
+  // Measurements the filter answered kQueued, by its ticket, until it decides them: a fix counts
+  // as fused (and ends a search) only when the gate has taken it.
+  struct Awaiting {
+    enum class Kind { kVo, kFix, kHeading } kind = Kind::kVo;
+    RequestMeta meta;           // kFix
+    std::size_t attempt = 0;    // kFix
+    double rotation_deg = 0.0;  // kFix: the matcher's rotation, for the heading once fused
+  };
+  std::map<std::uint64_t, Awaiting> awaiting_;
+  std::vector<estimation::eskf::QueuedOutcome> decided_;  // scratch for settle_queued
   std::vector<MatchAttempt> attempts_;
   std::vector<SearchSpan> searches_;
   struct WeakCandidate {
