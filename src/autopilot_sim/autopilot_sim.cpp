@@ -262,7 +262,7 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
   std::map<std::string, uint64_t> named_values;
   uint64_t statustexts = 0, gps_inputs_other_id = 0, commands = 0;
   std::vector<dataset::ImuSample> imu_accum;
-  sim::AutopilotReport report{};
+  sim::AutopilotReport report{}, report_error{};  // sent; its error against the truth (refreshed at 10 Hz)
   double next_report_s = 0.0, next_truth_log_s = 0.0, next_heartbeat_s = 0.0, next_cloud_s = 0.0;
   int last_plan_index = model.state().plan_index;
   std::vector<int> items_reached(plan.size(), 0);
@@ -399,6 +399,7 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
 
   const long n_ticks = static_cast<long>(std::floor(c.duration_s / dt));
   sim::TruthState s = model.state();
+  Eigen::Vector3d body_rate_radps = Eigen::Vector3d::Zero();  // the true rate over the last tick (SIM_STATE)
   for (long k = 0; k < n_ticks && !stop.load(); ++k) {
     const double t = static_cast<double>(k) * dt;
     std::this_thread::sleep_until(t_start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(t)));
@@ -455,10 +456,20 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
         send(nv);
       }
     }
-    if (t >= next_report_s) {  // the AHRS and baro refresh at 10 Hz: their noise is correlated over that
+    // The AHRS and baro errors refresh at 10 Hz (their noise is correlated over that); what is sent is
+    // the current truth plus them, as an EKF's output is current at its stamp (holding the whole
+    // report would make ATTITUDE lag the aircraft by 50 ms on average, in turns a degree).
+    const double alt_true_m = frame.from_ned(s.p_ned_m).alt_m;
+    const geo::EulerRad e_true = geo::euler_from_quat(s.q_body_to_ned);
+    if (t >= next_report_s) {
       next_report_s += 0.1;
-      report = telemetry.report(t, frame.from_ned(s.p_ned_m).alt_m, s.q_body_to_ned);
+      const sim::AutopilotReport r = telemetry.report(t, alt_true_m, s.q_body_to_ned);
+      report_error = {r.alt_m - alt_true_m, r.roll_deg - geo::rad2deg(e_true.roll), r.pitch_deg - geo::rad2deg(e_true.pitch),
+                      std::remainder(r.yaw_deg - geo::rad2deg(e_true.yaw), 360.0)};
     }
+    report = {alt_true_m + report_error.alt_m, geo::rad2deg(e_true.roll) + report_error.roll_deg,
+              geo::rad2deg(e_true.pitch) + report_error.pitch_deg,
+              std::remainder(geo::rad2deg(e_true.yaw) + report_error.yaw_deg, 360.0)};
     const uint32_t boot_ms = static_cast<uint32_t>((t + kBootOffsetS) * 1e3);
     const geo::LatLonAlt lla = frame.from_ned(s.p_ned_m);
     if (!outage) {
@@ -574,6 +585,9 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
         m.vn = static_cast<float>(s.v_ned_mps.x());
         m.ve = static_cast<float>(s.v_ned_mps.y());
         m.vd = static_cast<float>(s.v_ned_mps.z());
+        m.xgyro = static_cast<float>(body_rate_radps.x());
+        m.ygyro = static_cast<float>(body_rate_radps.y());
+        m.zgyro = static_cast<float>(body_rate_radps.z());
         send(m);
       }
       if (streams.due(Simstate::kId, t)) {
@@ -632,6 +646,7 @@ nlohmann::json run_autopilot_sim(const AutopilotSimConfig& c, const std::atomic<
     exact.t_s = t;
     exact.gyro_radps = geo::quat_log(s.q_body_to_ned.conjugate() * next.q_body_to_ned) / dt;
     exact.accel_mps2 = s.q_body_to_ned.conjugate() * ((next.v_ned_mps - s.v_ned_mps) / dt - Eigen::Vector3d(0, 0, 9.80665));
+    body_rate_radps = exact.gyro_radps;
     imu_accum.push_back(imu_errors.apply(exact));
     if (imu_accum.size() > 64) imu_accum.erase(imu_accum.begin());  // nobody asked for RAW_IMU
     s = next;
