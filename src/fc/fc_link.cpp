@@ -452,7 +452,8 @@ nlohmann::json FcLink::status() const {
                  {"baro", is.baro}, {"baro_dropped", is.baro_dropped}, {"sim_pose", is.sim_pose},
                  {"sim_pose_dropped", is.sim_pose_dropped},
                  {"clamped_time", is.clamped_time}, {"autopilot_reboots", is.clock_resets},
-                 {"boot_offset_s", is.boot_offset_s}};
+                 {"boot_offset_s", is.boot_offset_s},
+                 {"arrival_lag_ms", 1e3 * is.arrival_lag_s}};
   j["commands"] = {{"hints_accepted", hints_accepted_.get()}, {"hints_denied", hints_denied_.get()},
                    {"unsupported", cmd_unsupported_.get()}, {"ignored_broadcast", cmd_ignored_.get()},
                    {"not_for_us", cmd_not_for_us_.get()}, {"acks_sent", acks_sent_.get()}};

@@ -113,6 +113,11 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
         return;
       }
       AttitudeSample s{local_time(m.time_boot_ms * 1e-3, at, last_att_t_s_), m.roll, m.pitch, m.yaw};
+      if (const double lag = at - s.t_s; lag >= 0.0 && lag < 1.0) {
+        const double mean = arrival_lag_s_.load(std::memory_order_relaxed);
+        arrival_lag_s_.store(have_arrival_lag_ ? mean + 0.05 * (lag - mean) : lag, std::memory_order_relaxed);
+        have_arrival_lag_ = true;
+      }
       att_.inc();
       if (cb_.on_attitude) cb_.on_attitude(s);
       return;
@@ -198,7 +203,7 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
     case SimState::kId: {
       const auto m = *f.as<SimState>();
       SimPoseSample p;
-      p.t_s = at;
+      p.t_s = at - arrival_lag_s_.load(std::memory_order_relaxed);  // when it was sent, about
       // SITL fills the float lat/lon scaled like degE7: the _int extension fields are the reliable ones.
       p.lat_deg = m.lat_int != 0 ? m.lat_int * 1e-7 : static_cast<double>(m.lat);
       p.lon_deg = m.lon_int != 0 ? m.lon_int * 1e-7 : static_cast<double>(m.lon);
@@ -209,10 +214,13 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
       p.yaw_rad = m.yaw;
       p.has_velocity = true;
       p.v_ned_mps = {m.vn, m.ve, m.vd};
+      p.has_body_rate = true;
+      p.body_rate_radps = {m.xgyro, m.ygyro, m.zgyro};
       p.msgid = SimState::kId;
       if (!std::isfinite(p.lat_deg) || !std::isfinite(p.lon_deg) || std::fabs(p.lat_deg) > 90 ||
           std::fabs(p.lon_deg) > 180 || !std::isfinite(p.alt_msl_m) || !std::isfinite(p.roll_rad) ||
-          !std::isfinite(p.pitch_rad) || !std::isfinite(p.yaw_rad) || !vec_ok(p.v_ned_mps, 500.0)) {
+          !std::isfinite(p.pitch_rad) || !std::isfinite(p.yaw_rad) || !vec_ok(p.v_ned_mps, 500.0) ||
+          !vec_ok(p.body_rate_radps, 100.0)) {
         sim_pose_dropped_.inc();
         return;
       }
@@ -225,7 +233,7 @@ void SensorIngest::on_frame(const mavlink::Frame& f, const TimeSample& arrival) 
       if (at - last_sim_state_t_s_ < 1.0) return;  // SIM_STATE has the altitude too: prefer it
       const auto m = *f.as<Simstate>();
       SimPoseSample p;
-      p.t_s = at;
+      p.t_s = at - arrival_lag_s_.load(std::memory_order_relaxed);  // when it was sent, about
       p.lat_deg = m.lat * 1e-7;
       p.lon_deg = m.lng * 1e-7;
       p.roll_rad = m.roll;
@@ -277,6 +285,7 @@ IngestStats SensorIngest::stats() const {
   s.clock_resets = resets_.get();
   s.imu_msgid = static_cast<uint32_t>(imu_msgid_.get());
   s.boot_offset_s = boot_offset_s_.load(std::memory_order_relaxed);
+  s.arrival_lag_s = arrival_lag_s_.load(std::memory_order_relaxed);
   return s;
 }
 

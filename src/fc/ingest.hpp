@@ -54,6 +54,8 @@ struct SimPoseSample {
   double roll_rad = 0.0, pitch_rad = 0.0, yaw_rad = 0.0;
   bool has_velocity = false;
   std::array<double, 3> v_ned_mps{};
+  bool has_body_rate = false;  // SIM_STATE's xgyro/ygyro/zgyro: the true body rate, rad/s
+  std::array<double, 3> body_rate_radps{};
   uint32_t msgid = 0;
 };
 
@@ -98,6 +100,7 @@ struct IngestStats {
   uint64_t clock_resets = 0;  // autopilot reboots seen
   uint32_t imu_msgid = 0;     // IMU message in use
   double boot_offset_s = 0.0;
+  double arrival_lag_s = 0.0;  // how late ATTITUDE arrives beyond the delay-free offset (recent mean)
 };
 
 class SensorIngest {
@@ -121,6 +124,11 @@ class SensorIngest {
   Counter imu_, imu_dropped_, imu_redundant_, att_, att_dropped_, alt_, alt_dropped_, fixes_, fixes_rejected_,
       clamped_, resets_, imu_msgid_, baro_, baro_dropped_, sim_pose_, sim_pose_dropped_;
   std::atomic<double> boot_offset_s_{0.0};
+  // The recent mean of how late ATTITUDE (stamped when it is sent) arrives beyond the delay-free
+  // offset: a simulator's pose (SIM_STATE, SIMSTATE) has no stamp of its own, and was taken about
+  // this long before it arrived (a loaded simulator sends late, tens of ms).
+  std::atomic<double> arrival_lag_s_{0.0};
+  bool have_arrival_lag_ = false;
 };
 
 }  // namespace orthonav::fc
