@@ -250,10 +250,12 @@ TEST(CameraSources, RenderedFromTheSimulatorPoseOnlyWhileThePoseIsFresh) {
   o.clock = mono;
   o.config.rate_hz = 10.0;
   o.ground_elevation_m = 1650.0;
-  std::atomic<double> pose_t{mono()};
+  std::atomic<double> pose_t{mono()}, roll_rate_radps{0.0};
   o.pose = [&]() -> std::optional<SimPose> {
     SimPose p;
     p.t_s = pose_t.load();
+    p.has_body_rate = true;
+    p.body_rate_radps = {roll_rate_radps.load(), 0.0, 0.0};
     p.lat_deg = 46.7963;
     p.lon_deg = 10.2497;
     p.alt_msl_m = 2050.0;
@@ -322,6 +324,18 @@ TEST(CameraSources, RenderedFromTheSimulatorPoseOnlyWhileThePoseIsFresh) {
   EXPECT_THROW(make_frame_source("render:x.tif,mount=1/2", o), std::invalid_argument);
   EXPECT_THROW(make_frame_source("render:x.tif,mount=1/2/3/4", o), std::invalid_argument);
   EXPECT_THROW(make_frame_source("render:x.tif,mount=1/a/3", o), std::invalid_argument);
+  // A camera exposed 40 ms after its timestamp, rolling at 0.5 rad/s: the pose is carried to the
+  // exposure, 0.02 rad further, and the centre is seen 400 tan 0.02 = 8.0 m aside; stamped at its
+  // exposure (no offset) the same rate moves it by the pose's age only (well under a metre here).
+  roll_rate_radps.store(0.5);
+  const double delayed = seen_shift_m(",time_offset=40"), on_time = seen_shift_m("");
+  roll_rate_radps.store(0.0);
+  std::printf("[camera] render time_offset=40 at 0.5 rad/s roll: the centre seen %.1f m away (no offset: %.1f m)\n",
+              delayed, on_time);
+  EXPECT_NEAR(delayed, 8.0, 1.0);
+  EXPECT_LT(on_time, 1.0);
+  EXPECT_THROW(make_frame_source("render:x.tif,time_offset=250", o), std::invalid_argument);
+  EXPECT_THROW(make_frame_source("render:x.tif,time_offset=4x", o), std::invalid_argument);
 }
 
 // A camera that stays open but delivers nothing (a stalled driver) is closed and opened again.

@@ -620,9 +620,10 @@ TEST(FcLinkLoopback, ServesAnAutopilotOverUdpWithSigning) {
     ++hints;
   };
   std::atomic<int> sim_poses{0};
-  std::atomic<double> sim_pose_lat{0.0};
+  std::atomic<double> sim_pose_lat{0.0}, sim_pose_yaw_rate{0.0};
   cb.ingest.on_sim_pose = [&](const SimPoseSample& p) {
     sim_pose_lat.store(p.lat_deg);
+    if (p.has_body_rate) sim_pose_yaw_rate.store(p.body_rate_radps[2]);
     ++sim_poses;
   };
   FcLink fcl(cfg, std::make_unique<link::UdpTransport>(link::UdpConfig{"127.0.0.1", port, false}), cb,
@@ -693,6 +694,7 @@ TEST(FcLinkLoopback, ServesAnAutopilotOverUdpWithSigning) {
       ss.lat_int = 467000000;
       ss.lon_int = 102500000;
       ss.alt = 2000.0f;
+      ss.zgyro = 0.25f;  // the true body rate (the render camera carries the pose to its exposure with it)
       send_signed(ss, 3);
       mavlink::SimState other = ss;
       other.lat_int = 100000000;
@@ -722,6 +724,7 @@ TEST(FcLinkLoopback, ServesAnAutopilotOverUdpWithSigning) {
   EXPECT_EQ(hints.load(), 1);
   EXPECT_EQ(sim_poses.load(), 1);
   EXPECT_NEAR(sim_pose_lat.load(), 46.7, 1e-9);
+  EXPECT_NEAR(sim_pose_yaw_rate.load(), 0.25, 1e-7);
   EXPECT_EQ(status["ingest"]["sim_pose_dropped"], 1);
   EXPECT_GE(status["autopilot"]["frames_from_others"].get<int>(), 1);  // counted, not used
   EXPECT_EQ(status["signing"]["unsigned_dropped"], 1);

@@ -50,6 +50,8 @@ struct SimPose {
   double roll_rad = 0.0, pitch_rad = 0.0, yaw_rad = 0.0;
   bool has_velocity = false;
   std::array<double, 3> v_ned_mps{};
+  bool has_body_rate = false;
+  std::array<double, 3> body_rate_radps{};  // body axes
   bool in_cloud = false;  // the simulator says the camera sees cloud
 };
 
@@ -64,8 +66,9 @@ struct SourceOptions {
 //   v4l2:/dev/videoN[:WxH[@FPS]]     a V4L2 camera (OpenCV's V4L2 back-end)
 //   gst:PIPELINE                     a GStreamer pipeline ending in appsink (Jetson: nvarguscamerasrc ...)
 //   dataset:DIR                      a replay dataset's frames at their recorded times, then end of stream
-//   render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,seed=N]  nadir frames rendered
-//     from the pose the simulator reports (mount: the camera off the IMU by roll/pitch/yaw, deg)
+//   render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,time_offset=MS][,seed=N]  nadir
+//     frames rendered from the pose the simulator reports (mount: the camera off the IMU by roll/pitch/yaw,
+//     deg; time_offset: each frame exposed MS ms after its timestamp, a camera delay nobody configured)
 // Throws std::invalid_argument naming the accepted forms when SRC is none of them.
 std::unique_ptr<FrameSource> make_frame_source(const std::string& spec, const SourceOptions& options);
 

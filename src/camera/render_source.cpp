@@ -1,6 +1,8 @@
 // A camera for a simulated autopilot without Gazebo or a GPU: each frame is the product's own
 // renderer looking down from the true pose the simulator reports (SIM_STATE / SIMSTATE), through
-// the simulated sensor chain, stamped now. No fresh pose, no frame (the camera "stops").
+// the simulated sensor chain, stamped now: the pose is carried to the exposure (now, or now plus the
+// time_offset the test gives it) with its velocity and body rate. No fresh pose, no frame (the
+// camera "stops").
 #include <atomic>
 #include <chrono>
 #include <filesystem>
@@ -39,6 +41,9 @@ struct WorldOptions {
   // The camera mounted off the IMU by this (roll, pitch, yaw about the body axes): it renders from
   // the body turned by it, while the navigator believes the nominal mount.
   geo::EulerRad mount_error{};
+  // Each frame is exposed this long after its timestamp (the simulator's camera time offset, the
+  // filter's t_cam): a delay in the camera chain the configuration does not know.
+  double time_offset_s = 0.0;
 };
 
 class RenderSource final : public FrameSource {
@@ -82,12 +87,16 @@ class RenderSource final : public FrameSource {
     const std::optional<SimPose> pose = o_.pose ? o_.pose() : std::nullopt;
     if (!pose || !pose->has_alt || now - pose->t_s > kMaxPoseAgeS) return {ReadStatus::kTimeout, {}};
     if (!frame_) frame_.emplace(geo::LatLonAlt{pose->lat_deg, pose->lon_deg, o_.ground_elevation_m});
-    // The pose arrived a little before now: carry it forward with its velocity.
-    const double dt = now - pose->t_s;
+    // The pose arrived a little before the exposure: carry it there with its velocity and body
+    // rate (a pose 30 ms old in a 20 deg/s turn is 0.6 deg off, 4 m on the ground from 400 m).
+    const double dt = now + world_.time_offset_s - pose->t_s;
     Eigen::Vector3d p = frame_->to_ned({pose->lat_deg, pose->lon_deg, pose->alt_msl_m});
     if (pose->has_velocity) p += dt * Eigen::Vector3d(pose->v_ned_mps[0], pose->v_ned_mps[1], pose->v_ned_mps[2]);
-    const Eigen::Quaterniond q =
-        geo::quat_from_euler({pose->roll_rad, pose->pitch_rad, pose->yaw_rad}) * geo::quat_from_euler(world_.mount_error);
+    Eigen::Quaterniond q_body = geo::quat_from_euler({pose->roll_rad, pose->pitch_rad, pose->yaw_rad});
+    if (pose->has_body_rate)
+      q_body = q_body * geo::quat_exp(dt * Eigen::Vector3d(pose->body_rate_radps[0], pose->body_rate_radps[1],
+                                                            pose->body_rate_radps[2]));
+    const Eigen::Quaterniond q = q_body * geo::quat_from_euler(world_.mount_error);
     const auto& cam = o_.config.model;
     if (!renderer_) {
       renderer_.emplace(*raster_, *frame_, cam, sim::Terrain::flat(0.0),
@@ -137,7 +146,8 @@ std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const So
   std::getline(ss, path, ',');
   WorldOptions world;
   std::uint64_t seed = 1;
-  const std::string usage = "expected render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,seed=N]";
+  const std::string usage =
+      "expected render:IMAGERY[,season=S][,change=C][,misreg=M][,offset=O][,mount=R/P/Y][,time_offset=MS][,seed=N]";
   double mount_deg[3] = {0.0, 0.0, 0.0};
   while (std::getline(ss, part, ',')) {
     try {
@@ -146,6 +156,12 @@ std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const So
       else if (part.starts_with("misreg=")) world.misregistration_m = std::stod(part.substr(7));
       else if (part.starts_with("offset=")) world.map_offset_m = std::stod(part.substr(7));
       else if (part.starts_with("seed=")) seed = std::stoull(part.substr(5));
+      else if (part.starts_with("time_offset=")) {
+        std::size_t used = 0;
+        const std::string v = part.substr(12);
+        world.time_offset_s = std::stod(v, &used) * 1e-3;
+        if (used != v.size()) throw std::invalid_argument(part);
+      }
       else if (part.starts_with("mount=")) {
         std::stringstream m(part.substr(6));
         std::string v;
@@ -169,6 +185,7 @@ std::unique_ptr<FrameSource> make_render_source(const std::string& arg, const So
   if (!(world.misregistration_m >= 0.0 && world.misregistration_m <= 50.0) ||
       !(world.map_offset_m >= 0.0 && world.map_offset_m <= 200.0))
     throw std::invalid_argument("camera render: misreg must be 0..50 m and offset 0..200 m");
+  if (!(std::abs(world.time_offset_s) <= 0.2)) throw std::invalid_argument("camera render: time_offset must be within +-200 ms");
   for (double d : mount_deg)
     if (!(std::abs(d) <= 5.0)) throw std::invalid_argument("camera render: mount must be R/P/Y within +-5 deg each");
   world.mount_error = {mount_deg[0] * std::numbers::pi / 180.0, mount_deg[1] * std::numbers::pi / 180.0,

@@ -142,6 +142,8 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
     sp.yaw_rad = p.yaw_rad;
     sp.has_velocity = p.has_velocity;
     sp.v_ned_mps = p.v_ned_mps;
+    sp.has_body_rate = p.has_body_rate;
+    sp.body_rate_radps = p.body_rate_radps;
     sp.in_cloud = sim_cloud_.load();
     {
       std::lock_guard lock(pose_mutex_);
