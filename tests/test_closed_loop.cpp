@@ -50,7 +50,9 @@ struct Flight {
 };
 
 // Starts the simulated autopilot, then `orthonav run` against it; both finish by themselves.
-Flight fly(const std::string& name, int port, const std::string& sim_args, const std::string& run_args, double seconds) {
+// camera_args: more of the render camera's options (e.g. ",time_offset=40").
+Flight fly(const std::string& name, int port, const std::string& sim_args, const std::string& run_args, double seconds,
+           const std::string& camera_args = "") {
   Flight f;
   f.dir = kTempRoot / name;
   fs::remove_all(f.dir);
@@ -60,7 +62,7 @@ Flight fly(const std::string& name, int port, const std::string& sim_args, const
   cmd << "cd " << d << " && (" << kCli << " autopilot-sim --map " << kMap << " --duration-s " << seconds
       << " --ground-elevation-m 1650 --listen tcp://127.0.0.1:" << port << " --out " << d << "/sim " << sim_args
       << " > sim.out 2> sim.err & SIM=$!; sleep 0.3; " << kCli << " run --fc tcp://127.0.0.1:" << port
-      << " --camera render:" << kMap << ",season=1.0,seed=5 --map " << kMap << " --ground-elevation-m 1650"
+      << " --camera render:" << kMap << ",season=1.0,seed=5" << camera_args << " --map " << kMap << " --ground-elevation-m 1650"
       << " --status-every-s 0 --duration-s " << seconds + 8 << " " << run_args
       << (run_args.find("--thermal-source") == std::string::npos ? " --thermal-source none" : "")  // not this machine's
       << " > run.out 2> run.err; wait $SIM)";
@@ -74,6 +76,17 @@ Flight fly(const std::string& name, int port, const std::string& sim_args, const
   }
   return f;
 }
+
+// The camera time offset the filter learned, and its sigma, ms.
+std::pair<double, double> camera_time_offset_ms(const Flight& f) {
+  const auto& nav = f.status.at("estimator").at("nav");
+  return {nav.at("camera_time_offset_ms").get<double>(), nav.at("camera_time_offset_sigma_ms").get<double>()};
+}
+// The learned offset must land within this of the truth. Offline, held out, its NEES is about 5
+// (docs/vision.md); live it has come out 10-20 ms short in every run so far (0 as -14.5 to -19.1 ms,
+// 40 as 25 to 30 ms; the cause is not found: docs/vision.md, session 19), so the bound is wide, yet
+// far enough from the other flight's truth that it tells 40 ms from 0.
+constexpr double kOffsetToleranceSigmas = 4.0, kOffsetToleranceMs = 25.0;
 
 void print(const std::string& name, const Flight& f) {
   const auto& s = f.score;
@@ -202,13 +215,13 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
   EXPECT_TRUE(std::isfinite(nav["ahrs_tilt_deg"][0].get<double>()) && std::isfinite(nav["ahrs_tilt_deg"][1].get<double>()));
   EXPECT_GT(ahrs_sigma, 0.0);
   EXPECT_LE(ahrs_sigma, 0.3 + 1e-6);
-  // The camera's time offset likewise (reported; its sigma never above the 50 ms prior).
-  ASSERT_TRUE(nav.contains("camera_time_offset_ms") && nav.contains("camera_time_offset_sigma_ms"));
-  const double t_cam_ms = nav["camera_time_offset_ms"].get<double>(), t_cam_sigma_ms = nav["camera_time_offset_sigma_ms"].get<double>();
-  std::printf("[closed loop demo] camera time offset %+.1f +- %.1f ms\n", t_cam_ms, t_cam_sigma_ms);
-  EXPECT_TRUE(std::isfinite(t_cam_ms));
+  // The camera's time offset likewise: this camera is exposed at its timestamp (the pose carried there).
+  const auto [t_cam_ms, t_cam_sigma_ms] = camera_time_offset_ms(f);
+  std::printf("[closed loop demo] camera time offset %+.1f +- %.1f ms (true 0; the pose's arrival lag, removed: %.1f ms)\n",
+              t_cam_ms, t_cam_sigma_ms, f.status["fc"]["ingest"].value("arrival_lag_ms", -1.0));
   EXPECT_GT(t_cam_sigma_ms, 0.0);
   EXPECT_LE(t_cam_sigma_ms, 50.0 + 1e-6);
+  EXPECT_LE(std::abs(t_cam_ms), kOffsetToleranceSigmas * t_cam_sigma_ms + kOffsetToleranceMs);
   // The lifecycle through the flight, as a table: the 6 s outage is the autopilot lost, then back.
   bool lost = false, back = false;
   std::printf("[closed loop demo] lifecycle:\n| t (s) | from | to | reason |\n|---|---|---|---|\n");
@@ -306,8 +319,9 @@ TEST(ClosedLoop, NavigatingOnGpsInputCompletesItsRoute) {
       set_temp(c);
     }
   });
+  // The camera is exposed 40 ms after its timestamps, which nobody configured.
   const Flight f = fly("navigate", port_for(1), "--route " + kTriangle + " --seed 6 --blank 60:70 --navigate-on-gps-input",
-                       "--thermal-source sysfs:" + sysfs.string(), 130.0);
+                       "--thermal-source sysfs:" + sysfs.string(), 130.0, ",time_offset=40");
   done = true;
   trace.join();
   fs::remove_all(sysfs);
@@ -331,6 +345,11 @@ TEST(ClosedLoop, NavigatingOnGpsInputCompletesItsRoute) {
   EXPECT_LE(route["distance_p95_m"].get<double>(), 150.0);
   EXPECT_GE(f.score["within_20m"].get<double>(), 0.95);
   EXPECT_LE(f.score["median_m"].get<double>(), 5.0);
+  // ...and the filter learns the camera's unconfigured 40 ms
+  const auto [t_cam_ms, t_cam_sigma_ms] = camera_time_offset_ms(f);
+  std::printf("[closed loop navigate] camera time offset %+.1f +- %.1f ms (true +40; the pose's arrival lag, removed: %.1f ms)\n",
+              t_cam_ms, t_cam_sigma_ms, f.status["fc"]["ingest"].value("arrival_lag_ms", -1.0));
+  EXPECT_LE(std::abs(t_cam_ms - 40.0), kOffsetToleranceSigmas * t_cam_sigma_ms + kOffsetToleranceMs);
 }
 
 // Started 2 km from where the aircraft really is, with no GPS at all: the matcher cannot confirm the
