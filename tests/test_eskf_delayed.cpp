@@ -295,6 +295,31 @@ TEST(EskfDelayed, AQueuedCameraFixReportsTheGatesDecisionWhenTheImuPassesIt) {
   EXPECT_EQ(filter.aid(AidKind::kSatellite).n_received, 0u);
 }
 
+TEST(EskfDelayed, TheAttitudeBetweenTwoImuSamplesIsTurnedByTheHeldRate) {
+  // GIVEN a filter flown on exact IMU through the mixed profile's turns and climbs
+  const Flight f = generate(mixed(20.0));
+  Eskf filter(matched_config());
+  fly(filter, f, f.imu, 0.0);
+  double turned_sum = 0.0, held_sum = 0.0;
+  int n = 0;
+  for (const Sample& s : f.imu) {
+    if (s.t_s <= filter.time_s()) continue;
+    filter.on_imu(s.t_s, s.gyro_radps, s.accel_mps2);
+    if (s.gyro_radps.norm() < 0.1) continue;
+    // WHEN asked for the attitude 4 ms past its epoch (an AHRS stamp between two 5 ms IMU samples)
+    const double t = filter.time_s() + 0.004;
+    const Eigen::Quaterniond truth = f.at(t).q;
+    turned_sum += truth.angularDistance(filter.q_body_to_ned_at(t));
+    held_sum += truth.angularDistance(filter.state().q_body_to_ned);
+    ++n;
+  }
+  ASSERT_GT(n, 100);
+  std::printf("[attitude at] %d samples in turns: mean error %.4f deg turned by the held rate, %.4f deg as held\n", n,
+              turned_sum / n / kDeg, held_sum / n / kDeg);
+  // THEN the attitude turned by the held rate is far closer to the truth there than the epoch's own
+  EXPECT_LT(turned_sum, 0.3 * held_sum);
+}
+
 TEST(ImuRing, MeanGyroHoldsEachSampleUntilTheNext) {
   // GIVEN samples of 1, 3 and 5 rad/s about x at 0, 10 and 30 ms, and an epoch without one at 20 ms
   ImuRing ring;

@@ -225,6 +225,6 @@ TEST(PipelineFlight, AFastFixCountsAsFusedOnlyOnceTheFiltersGateHasTakenIt) {
   EXPECT_LE(st.fixes_rejected, static_cast<long>(sat.n_rejected_gate + sat.n_rejected_other));
   // ...and VO's count is the filter's decision too
   EXPECT_GE(st.vo_fused + st.vo_rejected, st.vo_valid - 1);
-  EXPECT_GT(st.vo_fused, 0.8 * st.vo_valid);
+  EXPECT_GT(static_cast<double>(st.vo_fused), 0.8 * static_cast<double>(st.vo_valid));
   fs::remove_all(dir);
 }

@@ -222,6 +222,10 @@ class Eskf {
   // --- outputs (filter thread) ---
   double time_s() const { return core_.t_s; }
   const NominalState& state() const { return core_.x; }
+  // The attitude at t_s, a moment from the current epoch (an AHRS sample's stamp between two IMU
+  // samples): the nominal one turned by the held IMU sample's rate less the gyro bias over
+  // t_s - time_s(), clamped to max_imu_step_s, as the next step would turn it.
+  Eigen::Quaterniond q_body_to_ned_at(double t_s) const;
   // The AHRS heading bias (autopilot yaw minus true yaw) and its 1-sigma, rad.
   double ahrs_yaw_bias_rad() const { return core_.x.b_ahrs_yaw_rad; }
   double ahrs_yaw_bias_sigma_rad() const;

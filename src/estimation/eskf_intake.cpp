@@ -34,6 +34,12 @@ bool Eskf::on_imu(double t_s, const Eigen::Vector3d& gyro_radps, const Eigen::Ve
   return true;
 }
 
+Eigen::Quaterniond Eskf::q_body_to_ned_at(double t_s) const {
+  if (!core_.aligned || !core_.imu.has_sample || !std::isfinite(t_s)) return core_.x.q_body_to_ned;
+  const double dt = std::clamp(t_s - core_.t_s, -config_.max_imu_step_s, config_.max_imu_step_s);
+  return (core_.x.q_body_to_ned * geo::quat_exp((core_.imu.gyro_radps - core_.x.b_gyro_radps) * dt)).normalized();
+}
+
 void Eskf::step(Core& c, const ImuRecord& next) const {
   const double dt = next.t_s - c.t_s;
   if (dt > 0.0) {

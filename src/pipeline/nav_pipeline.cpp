@@ -127,14 +127,51 @@ void NavPipeline::on_attitude(const estimation::AttitudeInput& att) {
   const estimation::eskf::Eskf& f = filter_.filter();
   filter_tilt_.reset();
   if (config_.filter_tilt && f.initialized() && f.aligned() && std::abs(f.time_s() - att.t_s) <= 0.02) {
-    const geo::EulerRad e = geo::euler_from_quat(f.state().q_body_to_ned);
+    // At the sample's own stamp: live the filter's epoch is up to an IMU period from it (RAW_IMU
+    // at 100 Hz is stamped at its window's start), which in a turn is a lag the camera's time
+    // offset would absorb.
+    const geo::EulerRad e = geo::euler_from_quat(f.q_body_to_ned_at(att.t_s));
     // What differs from frame to frame (VO): the part the AHRS tilt error, common to a VO pair,
     // does not explain. A fix carries the whole tilt error in its model (position_ne_model).
     const double sigma = f.tilt_sigma_given_ahrs_rad();
     if (std::isfinite(e.roll) && std::isfinite(e.pitch) && std::isfinite(sigma))
       filter_tilt_ = FilterTilt{e.roll, e.pitch, sigma};
   }
+  recent_attitudes_.push_back({att, filter_tilt_});
+  while (recent_attitudes_.size() > 256 || att.t_s - recent_attitudes_.front().att.t_s > 1.0) recent_attitudes_.pop_front();
 }
+
+void NavPipeline::select_attitude(double t_s) {
+  if (recent_attitudes_.empty()) return;
+  const auto after = std::find_if(recent_attitudes_.begin(), recent_attitudes_.end(),
+                                  [t_s](const AttitudeAt& a) { return a.att.t_s > t_s; });
+  const AttitudeAt* use = nullptr;
+  if (after == recent_attitudes_.begin()) {
+    use = &*after;  // every sample is newer than the frame: the nearest
+  } else {
+    const AttitudeAt& b = *std::prev(after);
+    if (after == recent_attitudes_.end() || b.att.t_s == t_s || after->att.t_s - b.att.t_s > 0.2) {
+      use = &b;
+    } else {
+      // Between two samples (ATTITUDE at 50 Hz: 20 ms apart): linear in each angle, yaw the short way.
+      const AttitudeAt& a = *after;
+      const double w = (t_s - b.att.t_s) / (a.att.t_s - b.att.t_s);
+      attitude_ = estimation::AttitudeInput{t_s, b.att.roll_rad + w * (a.att.roll_rad - b.att.roll_rad),
+                                            b.att.pitch_rad + w * (a.att.pitch_rad - b.att.pitch_rad),
+                                            geo::wrap_pi(b.att.yaw_rad + w * geo::wrap_pi(a.att.yaw_rad - b.att.yaw_rad))};
+      filter_tilt_.reset();
+      if (a.tilt && b.tilt)
+        filter_tilt_ = FilterTilt{b.tilt->roll_rad + w * (a.tilt->roll_rad - b.tilt->roll_rad),
+                                  b.tilt->pitch_rad + w * (a.tilt->pitch_rad - b.tilt->pitch_rad),
+                                  std::max(a.tilt->sigma_rad, b.tilt->sigma_rad)};
+      return;
+    }
+  }
+  attitude_ = use->att;
+  filter_tilt_ = use->tilt;
+}
+
+
 
 void NavPipeline::on_altitude(const estimation::AltitudeInput& alt) {
   filter_.on_altitude(alt);
@@ -161,6 +198,7 @@ bool NavPipeline::on_hint(double t_s, const geo::LatLon& hint, double hint_sigma
 
 void NavPipeline::on_frame(const CameraFrame& frame) {
   ++stats_.frames;
+  select_attitude(frame.t_s);
   // Fixes "in flight" on the worker land first: they belong to earlier frames.
   deliver_due_fixes(frame.t_s);
   // The camera's height above the ground here: the lever of its tilt and its pointing rate in VO's

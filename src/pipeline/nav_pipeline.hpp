@@ -269,6 +269,16 @@ class NavPipeline final : public Navigator {
     double roll_rad, pitch_rad, sigma_rad;
   };
   std::optional<FilterTilt> filter_tilt_;  // the filter's roll/pitch at attitude_'s time
+  // The last second of attitude samples, each with the filter's tilt at its time: live a frame is
+  // processed tens of ms after its exposure, when newer samples have arrived.
+  struct AttitudeAt {
+    estimation::AttitudeInput att;
+    std::optional<FilterTilt> tilt;
+  };
+  std::deque<AttitudeAt> recent_attitudes_;
+  // Sets attitude_ and filter_tilt_ to the attitude at t_s: interpolated between the samples around
+  // it, else the latest before it (replay: the sample at the frame itself, as it is).
+  void select_attitude(double t_s);
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;
   // Measurements the filter answered kQueued, by its ticket, until it decides them: a fix counts
