@@ -82,11 +82,9 @@ std::pair<double, double> camera_time_offset_ms(const Flight& f) {
   const auto& nav = f.status.at("estimator").at("nav");
   return {nav.at("camera_time_offset_ms").get<double>(), nav.at("camera_time_offset_sigma_ms").get<double>()};
 }
-// The learned offset must land within this of the truth. Offline, held out, its NEES is about 5
-// (docs/vision.md); live it has come out 10-20 ms short in every run so far (0 as -14.5 to -19.1 ms,
-// 40 as 25 to 30 ms; the cause is not found: docs/vision.md, session 19), so the bound is wide, yet
-// far enough from the other flight's truth that it tells 40 ms from 0.
-constexpr double kOffsetToleranceSigmas = 4.0, kOffsetToleranceMs = 25.0;
+// The learned offset must land within this of the truth: its sigma is optimistic (offline, held out,
+// its NEES is about 5: docs/vision.md), and the rig's pose stamps carry a few ms of their own.
+constexpr double kOffsetToleranceSigmas = 4.0, kOffsetToleranceMs = 5.0;
 
 void print(const std::string& name, const Flight& f) {
   const auto& s = f.score;
