@@ -228,3 +228,37 @@ TEST(PipelineFlight, AFastFixCountsAsFusedOnlyOnceTheFiltersGateHasTakenIt) {
   EXPECT_GT(static_cast<double>(st.vo_fused), 0.8 * static_cast<double>(st.vo_valid));
   fs::remove_all(dir);
 }
+
+TEST(PipelineAttitude, AFrameGetsTheAttitudeAtItsOwnTime) {
+  using pipeline::AttitudeSample;
+  using pipeline::TiltAt;
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  std::deque<AttitudeSample> s;
+  EXPECT_FALSE(pipeline::attitude_at(s, 1.0).has_value());
+  // GIVEN two samples 20 ms apart, the heading crossing south, each with the filter's tilt
+  s.push_back({{10.00, 0.00, 0.010, 179.0 * kDeg}, TiltAt{0.001, 0.011, 0.002}});
+  s.push_back({{10.02, 0.02, 0.012, -179.0 * kDeg}, TiltAt{0.021, 0.013, 0.003}});
+  // WHEN a frame is stamped between them, THEN each angle is interpolated, yaw the short way round,
+  // and the filter's tilt too (its sigma the larger)
+  const auto mid = pipeline::attitude_at(s, 10.01);
+  ASSERT_TRUE(mid && mid->tilt);
+  EXPECT_DOUBLE_EQ(mid->att.t_s, 10.01);
+  EXPECT_NEAR(mid->att.roll_rad, 0.01, 1e-12);
+  EXPECT_NEAR(mid->att.pitch_rad, 0.011, 1e-12);
+  EXPECT_NEAR(std::abs(mid->att.yaw_rad), 180.0 * kDeg, 1e-9);
+  EXPECT_NEAR(mid->tilt->roll_rad, 0.011, 1e-12);
+  EXPECT_DOUBLE_EQ(mid->tilt->sigma_rad, 0.003);
+  const auto quarter = pipeline::attitude_at(s, 10.005);
+  EXPECT_NEAR(quarter->att.yaw_rad, 179.5 * kDeg, 1e-9);
+  // ...a frame at a sample's own stamp (replay) gets that sample as it is, a frame after the last
+  // the last, a frame before the first the first
+  EXPECT_DOUBLE_EQ(pipeline::attitude_at(s, 10.02)->att.roll_rad, 0.02);
+  EXPECT_DOUBLE_EQ(pipeline::attitude_at(s, 10.5)->att.t_s, 10.02);
+  EXPECT_DOUBLE_EQ(pipeline::attitude_at(s, 9.0)->att.t_s, 10.00);
+  // ...with the filter's tilt at one of the two only, the AHRS's alone
+  s.back().tilt.reset();
+  EXPECT_FALSE(pipeline::attitude_at(s, 10.01)->tilt.has_value());
+  // ...and across a gap of more than 0.2 s (a lost link) the sample before it, not a blend
+  s.push_back({{10.5, 0.3, 0.0, 0.0}, std::nullopt});
+  EXPECT_DOUBLE_EQ(pipeline::attitude_at(s, 10.3)->att.t_s, 10.02);
+}

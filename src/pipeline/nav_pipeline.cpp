@@ -25,6 +25,27 @@ estimation::eskf::EskfConfig filter_config(const PipelineConfig& c, const maps::
 bool accepted(FusionOutcome o) { return o == FusionOutcome::kFused || o == FusionOutcome::kReset; }
 }  // namespace
 
+std::optional<AttitudeSample> attitude_at(const std::deque<AttitudeSample>& samples, double t_s) {
+  if (samples.empty()) return std::nullopt;
+  const auto after = std::find_if(samples.begin(), samples.end(),
+                                  [t_s](const AttitudeSample& a) { return a.att.t_s > t_s; });
+  if (after == samples.begin()) return *after;  // every sample is newer: the nearest
+  const AttitudeSample& b = *std::prev(after);
+  if (after == samples.end() || b.att.t_s == t_s || after->att.t_s - b.att.t_s > 0.2) return b;
+  // Between two samples (ATTITUDE at 50 Hz: 20 ms apart).
+  const AttitudeSample& a = *after;
+  const double w = (t_s - b.att.t_s) / (a.att.t_s - b.att.t_s);
+  AttitudeSample out;
+  out.att = {t_s, b.att.roll_rad + w * (a.att.roll_rad - b.att.roll_rad),
+             b.att.pitch_rad + w * (a.att.pitch_rad - b.att.pitch_rad),
+             geo::wrap_pi(b.att.yaw_rad + w * geo::wrap_pi(a.att.yaw_rad - b.att.yaw_rad))};
+  if (a.tilt && b.tilt)
+    out.tilt = TiltAt{b.tilt->roll_rad + w * (a.tilt->roll_rad - b.tilt->roll_rad),
+                      b.tilt->pitch_rad + w * (a.tilt->pitch_rad - b.tilt->pitch_rad),
+                      std::max(a.tilt->sigma_rad, b.tilt->sigma_rad)};
+  return out;
+}
+
 double map_reference_sigma_m(const PipelineConfig& c, const maps::MapSource& map) {
   const auto ce90 = map.stated_accuracy_ce90_m();
   return ce90 ? maps::ce90_to_sigma_per_axis_m(*ce90) : c.map_reference_sigma_m;
@@ -141,38 +162,6 @@ void NavPipeline::on_attitude(const estimation::AttitudeInput& att) {
   while (recent_attitudes_.size() > 256 || att.t_s - recent_attitudes_.front().att.t_s > 1.0) recent_attitudes_.pop_front();
 }
 
-void NavPipeline::select_attitude(double t_s) {
-  if (recent_attitudes_.empty()) return;
-  const auto after = std::find_if(recent_attitudes_.begin(), recent_attitudes_.end(),
-                                  [t_s](const AttitudeAt& a) { return a.att.t_s > t_s; });
-  const AttitudeAt* use = nullptr;
-  if (after == recent_attitudes_.begin()) {
-    use = &*after;  // every sample is newer than the frame: the nearest
-  } else {
-    const AttitudeAt& b = *std::prev(after);
-    if (after == recent_attitudes_.end() || b.att.t_s == t_s || after->att.t_s - b.att.t_s > 0.2) {
-      use = &b;
-    } else {
-      // Between two samples (ATTITUDE at 50 Hz: 20 ms apart): linear in each angle, yaw the short way.
-      const AttitudeAt& a = *after;
-      const double w = (t_s - b.att.t_s) / (a.att.t_s - b.att.t_s);
-      attitude_ = estimation::AttitudeInput{t_s, b.att.roll_rad + w * (a.att.roll_rad - b.att.roll_rad),
-                                            b.att.pitch_rad + w * (a.att.pitch_rad - b.att.pitch_rad),
-                                            geo::wrap_pi(b.att.yaw_rad + w * geo::wrap_pi(a.att.yaw_rad - b.att.yaw_rad))};
-      filter_tilt_.reset();
-      if (a.tilt && b.tilt)
-        filter_tilt_ = FilterTilt{b.tilt->roll_rad + w * (a.tilt->roll_rad - b.tilt->roll_rad),
-                                  b.tilt->pitch_rad + w * (a.tilt->pitch_rad - b.tilt->pitch_rad),
-                                  std::max(a.tilt->sigma_rad, b.tilt->sigma_rad)};
-      return;
-    }
-  }
-  attitude_ = use->att;
-  filter_tilt_ = use->tilt;
-}
-
-
-
 void NavPipeline::on_altitude(const estimation::AltitudeInput& alt) {
   filter_.on_altitude(alt);
   if (std::isfinite(alt.alt_m)) altitude_ = alt;
@@ -198,7 +187,10 @@ bool NavPipeline::on_hint(double t_s, const geo::LatLon& hint, double hint_sigma
 
 void NavPipeline::on_frame(const CameraFrame& frame) {
   ++stats_.frames;
-  select_attitude(frame.t_s);
+  if (const auto at = attitude_at(recent_attitudes_, frame.t_s)) {
+    attitude_ = at->att;
+    filter_tilt_ = at->tilt;
+  }
   // Fixes "in flight" on the worker land first: they belong to earlier frames.
   deliver_due_fixes(frame.t_s);
   // The camera's height above the ground here: the lever of its tilt and its pointing rate in VO's

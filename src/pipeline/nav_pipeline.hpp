@@ -99,6 +99,20 @@ struct PipelineConfig {
   std::size_t match_queue = 3;
 };
 
+// The filter's roll/pitch (and the 1-sigma VO takes them with) at an attitude sample's stamp.
+struct TiltAt {
+  double roll_rad = 0.0, pitch_rad = 0.0, sigma_rad = 0.0;
+};
+// An autopilot attitude sample and, when the filter had one, its tilt at the sample's stamp.
+struct AttitudeSample {
+  estimation::AttitudeInput att;
+  std::optional<TiltAt> tilt;
+};
+// The attitude at t_s from samples in time order: interpolated between the two around it (each angle
+// linearly, yaw the short way; the filter's tilt only when both have it), else the latest before it
+// as it is (replay: the sample at the frame itself), else the earliest; nullopt without samples.
+std::optional<AttitudeSample> attitude_at(const std::deque<AttitudeSample>& samples, double t_s);
+
 // The map's georeference error per axis the filter's output carries: the map's stated CE90 as a
 // per-axis sigma where it states one, else PipelineConfig::map_reference_sigma_m.
 double map_reference_sigma_m(const PipelineConfig& c, const maps::MapSource& map);
@@ -265,20 +279,11 @@ class NavPipeline final : public Navigator {
   vision::ThermalLevel thermal_ = vision::ThermalLevel::kNormal;
   vision::Relocalizer reloc_;
   std::optional<estimation::AttitudeInput> attitude_;
-  struct FilterTilt {
-    double roll_rad, pitch_rad, sigma_rad;
-  };
+  using FilterTilt = TiltAt;
   std::optional<FilterTilt> filter_tilt_;  // the filter's roll/pitch at attitude_'s time
-  // The last second of attitude samples, each with the filter's tilt at its time: live a frame is
-  // processed tens of ms after its exposure, when newer samples have arrived.
-  struct AttitudeAt {
-    estimation::AttitudeInput att;
-    std::optional<FilterTilt> tilt;
-  };
-  std::deque<AttitudeAt> recent_attitudes_;
-  // Sets attitude_ and filter_tilt_ to the attitude at t_s: interpolated between the samples around
-  // it, else the latest before it (replay: the sample at the frame itself, as it is).
-  void select_attitude(double t_s);
+  // The last second of attitude samples, each with the filter's tilt at its stamp: live a frame is
+  // processed tens of ms after its exposure, when newer samples have arrived (attitude_at).
+  std::deque<AttitudeSample> recent_attitudes_;
   std::optional<estimation::AltitudeInput> altitude_;
   std::deque<PendingFix> pending_;
   // Measurements the filter answered kQueued, by its ticket, until it decides them: a fix counts
