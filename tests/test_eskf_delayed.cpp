@@ -346,6 +346,32 @@ TEST(ImuRing, MeanGyroHoldsEachSampleUntilTheNext) {
   EXPECT_FALSE(ring.mean_gyro(0.021, 0.029, &mean));
 }
 
+TEST(DropOldestRing, KeepsTheNewestInOrderAndSaysWhenItDroppedOne) {
+  // GIVEN a ring of 3
+  DropOldestRing<int> ring;
+  ring.reset(3);
+  // WHEN 1..3 go in, nothing is dropped; 4 and 5 drop 1 and 2
+  for (int v = 1; v <= 3; ++v) EXPECT_TRUE(ring.push(v));
+  EXPECT_FALSE(ring.push(4));
+  EXPECT_FALSE(ring.push(5));
+  // THEN taking gives 3, 4, 5 oldest first and empties it
+  std::vector<int> out{0};
+  EXPECT_EQ(ring.take(out), 3u);
+  EXPECT_EQ(out, (std::vector<int>{0, 3, 4, 5}));
+  EXPECT_EQ(ring.size(), 0u);
+  // ...after wrapping it still keeps order, and clear() forgets what was there
+  EXPECT_TRUE(ring.push(6));
+  EXPECT_TRUE(ring.push(7));
+  out.clear();
+  ring.take(out);
+  EXPECT_EQ(out, (std::vector<int>{6, 7}));
+  ring.push(8);
+  ring.clear();
+  out.clear();
+  EXPECT_EQ(ring.take(out), 0u);
+  EXPECT_TRUE(out.empty());
+}
+
 TEST(EskfDelayed, CameraMeasurementsWaitForTheImuOverTheirExposure) {
   // GIVEN a filter whose IMU has just reached a frame's stamp t, and a matcher heading for that frame
   const Flight f = generate(mixed(4.0));

@@ -45,8 +45,8 @@ Eskf::Eskf(EskfConfig config) : config_(config), predictor_(config.output) {
   thresholds_[static_cast<int>(AidKind::kHeading)] = make_thresholds(config_.heading.aid, 1);
   reanchor_threshold_ = chi2_quantile(2.0 * (std::max(2, config_.integrity.reanchor_consistent_fixes) - 1),
                                       config_.integrity.reanchor_consistency_probability);
-  events_.resize(kEventCapacity);
-  queued_outcomes_.resize(2 * static_cast<size_t>(std::max(4, config_.max_pending_records)));
+  events_.reset(kEventCapacity);
+  queued_outcomes_.reset(2 * static_cast<size_t>(std::max(4, config_.max_pending_records)));
   const int every = std::max(1, config_.checkpoint_every);
   imu_capacity_ =
       static_cast<size_t>(std::ceil(std::max(0.1, config_.history_s) * std::max(10.0, config_.max_imu_rate_hz))) +
@@ -143,7 +143,7 @@ void Eskf::initialize(const InitialFix& fix) {
   log_.reset(static_cast<size_t>(std::max(16, config_.max_log_records)));
   pending_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
   held_.reset(static_cast<size_t>(std::max(4, config_.max_pending_records)));
-  queued_head_ = queued_count_ = 0;  // what was queued is gone with the queues
+  queued_outcomes_.clear();  // what was queued is gone with the queues
   checkpoints_.reset(checkpoint_slots_, checkpoints_.every());
   ImuRecord start;
   start.t_s = fix.t_s;
@@ -253,21 +253,10 @@ void Eskf::emit(double t_s, EventType type, AidKind source, double value, const 
   e.source = source;
   e.value = value;
   e.delta_ne_m = delta;
-  if (events_count_ == events_.size()) {
-    events_head_ = (events_head_ + 1) % events_.size();  // full: the oldest goes
-    --events_count_;
-    ++counters_.events_dropped;
-  }
-  events_[(events_head_ + events_count_) % events_.size()] = e;
-  ++events_count_;
+  if (!events_.push(e)) ++counters_.events_dropped;  // full: the oldest went
 }
 
-size_t Eskf::poll_events(std::vector<FilterEvent>& out) {
-  const size_t n = events_count_;
-  for (size_t i = 0; i < n; ++i) out.push_back(events_[(events_head_ + i) % events_.size()]);
-  events_head_ = events_count_ = 0;
-  return n;
-}
+size_t Eskf::poll_events(std::vector<FilterEvent>& out) { return events_.take(out); }
 
 size_t Eskf::history_memory_bytes() const {
   return imu_.memory_bytes() + checkpoints_.memory_bytes() + log_.memory_bytes() + pending_.memory_bytes() +

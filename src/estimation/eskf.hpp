@@ -370,10 +370,8 @@ class Eskf {
   FilterCounters counters_;
   DriftStatus drift_;
   bool last_valid_ = false;
-  std::vector<FilterEvent> events_;  // bounded ring (capacity fixed at construction)
-  size_t events_head_ = 0, events_count_ = 0;
-  std::vector<QueuedOutcome> queued_outcomes_;  // bounded ring (2 * max_pending_records, fixed at construction)
-  size_t queued_head_ = 0, queued_count_ = 0;
+  DropOldestRing<FilterEvent> events_;           // capacity kEventCapacity
+  DropOldestRing<QueuedOutcome> queued_outcomes_;  // capacity 2 * max_pending_records
   OutputPredictor predictor_;
 };
 

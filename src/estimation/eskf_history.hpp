@@ -22,6 +22,42 @@ struct ImuRecord {
   bool has_sample = false;  // false: an epoch without IMU (start-up, or the clock driven by a measurement)
 };
 
+// A fixed-capacity FIFO that drops its oldest entry when full (counted by the caller): for what the
+// filter hands out (events, queued outcomes) when nobody takes it in time. Allocated once.
+template <typename T>
+class DropOldestRing {
+ public:
+  void reset(size_t capacity) {
+    buf_.assign(std::max<size_t>(capacity, 1), T{});
+    head_ = count_ = 0;
+  }
+  // Returns false when the ring was full and its oldest entry was dropped to make room.
+  bool push(const T& v) {
+    bool kept_all = true;
+    if (count_ == buf_.size()) {
+      head_ = (head_ + 1) % buf_.size();
+      --count_;
+      kept_all = false;
+    }
+    buf_[(head_ + count_) % buf_.size()] = v;
+    ++count_;
+    return kept_all;
+  }
+  // Appends every entry, oldest first, to out and empties the ring; returns how many.
+  size_t take(std::vector<T>& out) {
+    const size_t n = count_;
+    for (size_t i = 0; i < n; ++i) out.push_back(buf_[(head_ + i) % buf_.size()]);
+    head_ = count_ = 0;
+    return n;
+  }
+  void clear() { head_ = count_ = 0; }
+  size_t size() const { return count_; }
+
+ private:
+  std::vector<T> buf_;
+  size_t head_ = 0, count_ = 0;
+};
+
 // IMU epochs by sequence number, oldest overwritten first.
 class ImuRing {
  public:

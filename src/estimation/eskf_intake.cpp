@@ -161,22 +161,10 @@ void Eskf::count_too_late(double t_s) {
 }
 
 void Eskf::record_queued_outcome(uint64_t seq, FusionOutcome outcome) {
-  const size_t n = queued_outcomes_.size();
-  if (queued_count_ == n) {  // nobody is taking them: the oldest goes
-    queued_head_ = (queued_head_ + 1) % n;
-    --queued_count_;
-    ++counters_.queued_outcomes_dropped;
-  }
-  queued_outcomes_[(queued_head_ + queued_count_) % n] = {seq, outcome};
-  ++queued_count_;
+  if (!queued_outcomes_.push({seq, outcome})) ++counters_.queued_outcomes_dropped;  // nobody took the oldest
 }
 
-size_t Eskf::take_queued_outcomes(std::vector<QueuedOutcome>& out) {
-  const size_t n = queued_count_;
-  for (size_t i = 0; i < n; ++i) out.push_back(queued_outcomes_[(queued_head_ + i) % queued_outcomes_.size()]);
-  queued_head_ = queued_count_ = 0;
-  return n;
-}
+size_t Eskf::take_queued_outcomes(std::vector<QueuedOutcome>& out) { return queued_outcomes_.take(out); }
 
 void Eskf::flush_pending(double t_limit_s, bool inclusive) {
   while (pending_.size() > 0) {
