@@ -232,7 +232,13 @@ TEST(Api, LocalizeValidatesItsRequestAndPassesTheReasonItCannotLocate) {
   EXPECT_DOUBLE_EQ(f.localizes[1].pan_deg, 45.0);
   EXPECT_DOUBLE_EQ(f.localizes[1].tilt_deg, 30.0);
   EXPECT_DOUBLE_EQ(f.localizes[1].zoom, 4.0);
-  for (const char* bad : {R"({"u_px": 640})", R"({"u_px": "640", "v_px": 1})", R"({"u_px": 1, "v_px": 1, "camera": "ir"})",
+  EXPECT_FALSE(f.localizes[1].t_unix_s.has_value());  // no time given: now
+  r = f.call("POST", "/localize", R"({"u_px": 10, "v_px": 20, "t_unix_s": 1798200000.25})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  ASSERT_TRUE(f.localizes[2].t_unix_s.has_value());
+  EXPECT_DOUBLE_EQ(*f.localizes[2].t_unix_s, 1798200000.25);
+  for (const char* bad : {R"({"u_px": 640})", R"({"u_px": 1, "v_px": 1, "t_unix_s": "now"})",
+                          R"({"u_px": 1, "v_px": 1, "t_unix_s": 12.5})", R"({"u_px": "640", "v_px": 1})", R"({"u_px": 1, "v_px": 1, "camera": "ir"})",
                           R"({"u_px": 1, "v_px": 1, "gimbal": {"tilt_deg": 30}})",
                           R"({"u_px": 1, "v_px": 1, "camera": "ai", "gimbal": {"tilt_deg": 300}})",
                           R"({"u_px": 1, "v_px": 1, "camera": "ai", "gimbal": {"roll_deg": 3}})",
@@ -241,7 +247,7 @@ TEST(Api, LocalizeValidatesItsRequestAndPassesTheReasonItCannotLocate) {
     EXPECT_EQ(r.status, 400) << bad;
     EXPECT_FALSE(body_of(r)["error"].get<std::string>().empty());
   }
-  EXPECT_EQ(f.localizes.size(), 2u) << "no bad request reached the localizer";
+  EXPECT_EQ(f.localizes.size(), 3u) << "no bad request reached the localizer";
   r = f.call("POST", "/localize", R"({"u_px": -5, "v_px": 1})");
   EXPECT_EQ(r.status, 422);
   EXPECT_EQ(body_of(r)["error"], "pixel outside the image");

@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -119,10 +120,14 @@ std::vector<TruthRow> read_truth(const fs::path& csv) {
   return rows;
 }
 
-// Asks the running service's POST /localize for fixed pixels of the nav camera twice a second.
+// Asks the running service's POST /localize for fixed pixels of the nav camera twice a second;
+// every other request says its pixel was seen kDetectionAge_s earlier, as a detector's would.
 struct LocalizeProbe {
+  static constexpr double kDetectionAge_s = 0.5;
   struct Answer {
     double u, v, lat, lon, sigma_h_m, slant_m, t_unix_s;
+    double sent_unix_s;
+    bool aged;  // the request named a time kDetectionAge_s before it was sent
   };
   std::vector<Answer> answers;
   int refused = 0, errors = 0;
@@ -136,7 +141,12 @@ struct LocalizeProbe {
       for (int k = 0; !stop; ++k) {
         std::this_thread::sleep_for(std::chrono::milliseconds(500));
         const auto& px = pixels[k % 5];
-        const std::string body = "{\"u_px\": " + std::to_string(px[0]) + ", \"v_px\": " + std::to_string(px[1]) + "}";
+        const bool aged = k % 2 == 1;
+        const double sent = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+        char when[64] = "";
+        if (aged) std::snprintf(when, sizeof when, ", \"t_unix_s\": %.3f", sent - kDetectionAge_s);
+        const std::string body =
+            "{\"u_px\": " + std::to_string(px[0]) + ", \"v_px\": " + std::to_string(px[1]) + when + "}";
         const auto res = cli.Post("/localize", body, "application/json");
         if (!res) {
           ++errors;  // not up yet, or the service is between runs
@@ -147,7 +157,7 @@ struct LocalizeProbe {
           continue;
         }
         const auto j = nlohmann::json::parse(res->body);
-        answers.push_back({px[0], px[1], j["lat_deg"], j["lon_deg"], j["sigma_h_m"], j["slant_range_m"], j["t_unix_s"]});
+        answers.push_back({px[0], px[1], j["lat_deg"], j["lon_deg"], j["sigma_h_m"], j["slant_range_m"], j["t_unix_s"], sent, aged});
       }
     });
   }
@@ -247,12 +257,11 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
   ASSERT_FALSE(truth.empty());
   const double started = s.value("started_unix_s", 0.0);
   const auto cam = orthonav::camera::default_camera_config().model;
-  std::vector<double> err, ratio;
-  std::vector<std::pair<double, double>> by_range;  // (slant range, error)
-  for (const auto& a : probe.answers) {
-    const double t = a.t_unix_s - started;
+  // Where the pixel's ray from the true pose at t (on autopilot-sim's clock, Unix s) meets flat ground.
+  auto true_ground = [&](const LocalizeProbe::Answer& a, double t_unix_s) -> std::optional<orthonav::geo::LatLon> {
+    const double t = t_unix_s - started;
     auto it = std::lower_bound(truth.begin(), truth.end(), t, [](const TruthRow& r, double x) { return r.t_s < x; });
-    if (it == truth.begin() || it == truth.end()) continue;
+    if (it == truth.begin() || it == truth.end()) return std::nullopt;
     const TruthRow& b = *it;
     const TruthRow& p = *(it - 1);
     const double w = (t - p.t_s) / (b.t_s - p.t_s);
@@ -264,11 +273,23 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
     st.attitude = {orthonav::geo::deg2rad(lerp(p.roll, b.roll)), orthonav::geo::deg2rad(lerp(p.pitch, b.pitch)),
                    orthonav::geo::deg2rad(p.yaw + w * dyaw)};
     const auto g = orthonav::localize::localize_pixel(cam, {a.u, a.v}, st, {}, 1650.0);
-    if (!g.ok) continue;
-    const double e = orthonav::geo::distance_m({a.lat, a.lon}, {g.position.lat_deg, g.position.lon_deg});
+    if (!g.ok) return std::nullopt;
+    return orthonav::geo::LatLon{g.position.lat_deg, g.position.lon_deg};
+  };
+  std::vector<double> err, ratio;
+  std::vector<double> aged_err, aged_err_if_now;  // requests naming a time 0.5 s back: against then, and against the request's arrival
+  std::vector<std::pair<double, double>> by_range;  // (slant range, error)
+  for (const auto& a : probe.answers) {
+    const auto g = true_ground(a, a.t_unix_s);
+    if (!g) continue;
+    const double e = orthonav::geo::distance_m({a.lat, a.lon}, *g);
     err.push_back(e);
     ratio.push_back(e / a.sigma_h_m);
     by_range.push_back({a.slant_m, e});
+    if (const auto g_now = a.aged ? true_ground(a, a.sent_unix_s) : std::nullopt) {
+      aged_err.push_back(e);
+      aged_err_if_now.push_back(orthonav::geo::distance_m({a.lat, a.lon}, *g_now));
+    }
   }
   ASSERT_GE(err.size(), 150u) << probe.answers.size() << " answers, " << probe.refused << " refused, " << probe.errors << " no connection";
   auto pct = [](std::vector<double> v, double q) {
@@ -288,6 +309,13 @@ TEST(ClosedLoop, DemoRouteWithCloudAndOutageMeetsTargetsAndReplaysLikeLive) {
       std::printf("[closed loop demo] /localize slant %4.0f-%4.0f m: %zu answers, median %.1f m, max %.1f m\n", lo,
                   std::min(hi, 9999.0), e.size(), pct(e, 0.5), pct(e, 1.0));
   }
+  // A request naming when its pixel was seen gets the pose of that moment, not the pose at arrival.
+  ASSERT_GE(aged_err.size(), 60u);
+  std::printf("[closed loop demo] /localize with t_unix_s %.1f s back: %zu answers, error median %.1f m against the "
+              "pose then, %.1f m against the pose when asked\n",
+              LocalizeProbe::kDetectionAge_s, aged_err.size(), pct(aged_err, 0.5), pct(aged_err_if_now, 0.5));
+  EXPECT_LE(pct(aged_err, 0.5), 15.0);
+  EXPECT_LT(pct(aged_err, 0.5), pct(aged_err_if_now, 0.5));
   EXPECT_LE(pct(err, 0.5), 15.0);
   EXPECT_LE(pct(err, 0.95), 40.0);
   EXPECT_GE(in2, 0.8) << "the reported accuracy is not far too optimistic";

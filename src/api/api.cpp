@@ -49,10 +49,10 @@ ApiResponse parse_localize(const std::string& body, LocalizeRequest& out) {
   } catch (const nlohmann::json::exception& e) {
     return error(400, std::string("body is not valid JSON: ") + e.what());
   }
-  if (!j.is_object()) return error(400, "body must be a JSON object {\"u_px\": .., \"v_px\": .., \"camera\": \"nav\"|\"ai\", \"gimbal\": {..}}");
-  static const std::set<std::string> known{"u_px", "v_px", "camera", "gimbal"};
+  if (!j.is_object()) return error(400, "body must be a JSON object {\"u_px\": .., \"v_px\": .., \"camera\": \"nav\"|\"ai\", \"gimbal\": {..}, \"t_unix_s\": ..}");
+  static const std::set<std::string> known{"u_px", "v_px", "camera", "gimbal", "t_unix_s"};
   for (const auto& [k, v] : j.items())
-    if (!known.count(k)) return error(400, "unknown field '" + k + "' (fields: u_px, v_px, camera, gimbal)");
+    if (!known.count(k)) return error(400, "unknown field '" + k + "' (fields: u_px, v_px, camera, gimbal, t_unix_s)");
   auto number = [](const nlohmann::json& o, const char* name, double& dst, bool required) -> std::string {
     if (!o.contains(name)) return required ? std::string("missing field '") + name + "'" : "";
     if (!o[name].is_number()) return std::string("field '") + name + "' must be a number";
@@ -61,6 +61,12 @@ ApiResponse parse_localize(const std::string& body, LocalizeRequest& out) {
   };
   for (const auto& why : {number(j, "u_px", out.u_px, true), number(j, "v_px", out.v_px, true)})
     if (!why.empty()) return error(400, why);
+  if (j.contains("t_unix_s")) {
+    double t = 0.0;
+    if (const auto why = number(j, "t_unix_s", t, true); !why.empty()) return error(400, why);
+    if (t < 1e9) return error(400, "field 't_unix_s' must be Unix time in seconds (the detection frame's exposure)");
+    out.t_unix_s = t;
+  }
   if (j.contains("camera")) {
     if (!j["camera"].is_string() || (j["camera"] != "nav" && j["camera"] != "ai"))
       return error(400, "field 'camera' must be \"nav\" or \"ai\"");
@@ -141,8 +147,9 @@ const nlohmann::json& openapi_document() {
                        "gimbal": {"type": "object", "additionalProperties": false,
                                   "properties": {"pan_deg": {"type": "number", "default": 0},
                                                  "tilt_deg": {"type": "number", "default": 90, "description": "below the horizontal"},
-                                                 "zoom": {"type": "number", "minimum": 1, "default": 1}}}}}}}},
-      "responses": {"200": {"description": "lat_deg, lon_deg, alt_m, sigma_h_m (DRMS), cov_ne_m2, slant_range_m, terrain, t_unix_s (the time of the estimate used)"},
+                                                 "zoom": {"type": "number", "minimum": 1, "default": 1}}},
+                       "t_unix_s": {"type": "number", "description": "when the pixel was seen (its frame's exposure, Unix s; within the last 1.5 s); default now"}}}}}},
+      "responses": {"200": {"description": "lat_deg, lon_deg, alt_m, sigma_h_m (DRMS), cov_ne_m2, slant_range_m, terrain, t_unix_s (the time of the pose used: the request's, else now)"},
                     "400": {"description": "invalid request"},
                     "422": {"description": "cannot be located now (no estimate, above the horizon, ...)"}}}},
     "/openapi.json": {"get": {"summary": "this document", "responses": {"200": {"description": "OpenAPI 3"}}}}

@@ -8,6 +8,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -30,6 +31,9 @@ struct LocalizeRequest {
   double u_px = 0.0, v_px = 0.0;
   std::string camera = "nav";  // "nav" or "ai"
   double pan_deg = 0.0, tilt_deg = 90.0, zoom = 1.0;  // the AI camera's gimbal
+  // When the pixel was seen (the detection's frame exposure, Unix seconds); absent: now. A detector
+  // answers a few hundred ms after its frame, and the aircraft has moved and turned since.
+  std::optional<double> t_unix_s;
 };
 
 struct ApiHandlers {

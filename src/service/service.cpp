@@ -217,17 +217,32 @@ Service::Service(ServiceConfig cfg) : cfg_(std::move(cfg)) {
 
 nlohmann::json Service::localize(const api::LocalizeRequest& r) {
   const double now = now_s();
-  const auto out = pipeline_->gps_output(now);  // the seqlocked predictor: safe from any thread
+  const double unix_now = unix_now_s();
+  // The pose when the pixel was seen: the detector's frame is older than its request.
+  double age_s = 0.0;
+  if (r.t_unix_s) {
+    age_s = unix_now - *r.t_unix_s;
+    if (age_s > kLocalizeHistoryS)
+      throw std::invalid_argument("t_unix_s is " + std::to_string(age_s) + " s old: only the last " +
+                                  std::to_string(kLocalizeHistoryS) + " s of attitude are kept");
+    if (age_s < -0.2)
+      throw std::invalid_argument("t_unix_s is " + std::to_string(-age_s) +
+                                  " s in the future: is the AI computer's clock synchronised with this one?");
+    age_s = std::max(age_s, 0.0);
+  }
+  const double t = now - age_s;
+  const auto out = pipeline_->gps_output(t);  // the seqlocked predictor: safe from any thread
   if (!initialized_flag_.load() || !out.valid) throw std::invalid_argument("no valid position estimate now");
-  std::optional<fc::AttitudeSample> att;
+  std::optional<pipeline::AttitudeSample> sample;
   double off = 0.0, off_sigma = 0.02;
   {
     std::lock_guard lock(att_mutex_);
-    att = att_now_;
+    sample = pipeline::attitude_at(att_recent_, t);
     off = heading_offset_now_rad_;
     off_sigma = heading_offset_sigma_now_rad_;
   }
-  if (!att || now - att->t_s > 1.0) throw std::invalid_argument("no recent attitude from the autopilot");
+  if (!sample || std::abs(t - sample->att.t_s) > 1.0) throw std::invalid_argument("no recent attitude from the autopilot");
+  const estimation::AttitudeInput* att = &sample->att;
   geo::CameraModel cam = camera_cfg_.model;
   if (r.camera == "ai") {
     if (!ai_camera_) throw std::invalid_argument("no AI camera configured (give --ai-camera-config)");
@@ -252,7 +267,7 @@ nlohmann::json Service::localize(const api::LocalizeRequest& r) {
           {"slant_range_m", g.slant_range_m},
           {"terrain", g.terrain_from_dem ? "dem" : "flat"},
           {"aircraft_sigma_h_m", out.sigma_h_m},
-          {"t_unix_s", unix_now_s()},  // when: the estimate is the one valid now
+          {"t_unix_s", unix_now - age_s},  // when: the pose used is the one at the request's time
           {"camera", r.camera}};
 }
 
@@ -468,7 +483,8 @@ void Service::on_attitude(const fc::AttitudeSample& s) {
   last_att_ = s;
   {
     std::lock_guard lock(att_mutex_);
-    att_now_ = s;
+    att_recent_.push_back({{s.t_s, s.roll_rad, s.pitch_rad, s.yaw_rad}, std::nullopt});
+    while (att_recent_.size() > 2 && att_recent_.front().att.t_s < s.t_s - kLocalizeHistoryS - 0.5) att_recent_.pop_front();
     if (initialized_) {
       heading_offset_now_rad_ = pipeline_->heading_offset_rad();
       heading_offset_sigma_now_rad_ = pipeline_->heading_offset_sigma_rad();

@@ -179,11 +179,13 @@ class Service {
   ThermalPolicy thermal_;
   nlohmann::json thermal_status_ = nlohmann::json::object();  // under status_mutex_
   nlohmann::json thermal_transitions_ = nlohmann::json::array();
-  // Object localization (S6) from the HTTP thread: the latest attitude and heading offset (nav
-  // thread writes), the terrain, the AI camera.
+  // Object localization (S6) from the HTTP thread: the recent attitude and the heading offset (nav
+  // thread writes), the terrain, the AI camera. A request may name the time its pixel was seen, up
+  // to kLocalizeHistoryS back.
+  static constexpr double kLocalizeHistoryS = 1.5;
   nlohmann::json localize(const api::LocalizeRequest& r);
   std::mutex att_mutex_;
-  std::optional<fc::AttitudeSample> att_now_;
+  std::deque<pipeline::AttitudeSample> att_recent_;  // the autopilot's samples, kLocalizeHistoryS + 0.5 s
   double heading_offset_now_rad_ = 0.0, heading_offset_sigma_now_rad_ = 0.02;
   std::shared_ptr<const maps::Dem> dem_;
   std::optional<geo::CameraModel> ai_camera_;
