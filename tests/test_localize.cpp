@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "localize/object_localizer.hpp"
@@ -197,6 +198,23 @@ TEST(Localize, TerrainIsIntersectedWhereTheRayMeetsIt) {
   EXPECT_NEAR(p.y(), expect_east, 0.1);
   EXPECT_NEAR(p.x(), 0.0, 0.1);
   EXPECT_LT(p.y(), f.to_ned(flat.position).y() - 50.0) << "the ridge stops the ray short of the flat-ground point";
+}
+
+TEST(Localize, ARequestsStampGivesHowLongAgoItsPixelWasSeen) {
+  const double now = 1798200000.0;
+  // no stamp: now; a stamp 0.4 s back: 0.4 s; a few ms ahead (clock jitter): now
+  EXPECT_EQ(request_age(std::nullopt, now, 1.5).age_s, 0.0);
+  EXPECT_TRUE(request_age(std::nullopt, now, 1.5).error.empty());
+  EXPECT_NEAR(request_age(now - 0.4, now, 1.5).age_s, 0.4, 1e-6);
+  const auto jitter = request_age(now + 0.05, now, 1.5);
+  EXPECT_TRUE(jitter.error.empty());
+  EXPECT_EQ(jitter.age_s, 0.0);
+  // older than the kept attitude, or well in the future: refused, and the message says why
+  const auto old = request_age(now - 2.0, now, 1.5);
+  EXPECT_NE(old.error.find("only the last 1.5 s"), std::string::npos) << old.error;
+  const auto ahead = request_age(now + 3.0, now, 1.5);
+  EXPECT_NE(ahead.error.find("clock"), std::string::npos) << ahead.error;
+  EXPECT_FALSE(request_age(std::numeric_limits<double>::quiet_NaN(), now, 1.5).error.empty());
 }
 
 TEST(Localize, RefusesWhatItCannotLocate) {

@@ -4,7 +4,9 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 namespace orthonav::localize {
@@ -148,6 +150,26 @@ GroundPoint localize_pixel(const geo::CameraModel& camera, const cv::Point2d& pi
   g.ok = g.cov_ne_m2.allFinite();
   if (!g.ok) g.why = "covariance not finite";
   return g;
+}
+
+RequestAge request_age(const std::optional<double>& t_unix_s, double unix_now_s, double max_age_s,
+                       double max_future_s) {
+  RequestAge r;
+  if (!t_unix_s) return r;
+  const double age = unix_now_s - *t_unix_s;
+  char why[160];
+  if (!std::isfinite(age)) {
+    r.error = "t_unix_s is not a time";
+  } else if (age > max_age_s) {
+    std::snprintf(why, sizeof why, "t_unix_s is %.2f s old: only the last %.1f s of attitude are kept", age, max_age_s);
+    r.error = why;
+  } else if (age < -max_future_s) {
+    std::snprintf(why, sizeof why, "t_unix_s is %.2f s in the future: is the AI computer's clock synchronised with this one?", -age);
+    r.error = why;
+  } else {
+    r.age_s = std::max(age, 0.0);  // a few ms ahead: clock jitter, taken as now
+  }
+  return r;
 }
 
 }  // namespace orthonav::localize

@@ -59,6 +59,16 @@ struct GroundPoint {
 GroundPoint localize_pixel(const geo::CameraModel& camera, const cv::Point2d& pixel, const AircraftState& aircraft,
                            const TerrainFn& terrain, double flat_ground_alt_m, const LocalizeOptions& options = {});
 
+// How long before now a request's pixel was seen, from the stamp it gives (its frame's exposure,
+// Unix s; none: now): age_s >= 0, or `error` when older than max_age_s (no pose kept that far back)
+// or more than max_future_s ahead (the two computers' clocks disagree).
+struct RequestAge {
+  double age_s = 0.0;
+  std::string error;
+};
+RequestAge request_age(const std::optional<double>& t_unix_s, double unix_now_s, double max_age_s,
+                       double max_future_s = 0.2);
+
 // The ray's direction in NED for a (distorted) pixel: exposed for the Jacobian tests.
 Eigen::Vector3d pixel_ray_ned(const geo::CameraModel& camera, const cv::Point2d& pixel, const Eigen::Matrix3d& r_body_to_ned);
 

@@ -219,17 +219,9 @@ nlohmann::json Service::localize(const api::LocalizeRequest& r) {
   const double now = now_s();
   const double unix_now = unix_now_s();
   // The pose when the pixel was seen: the detector's frame is older than its request.
-  double age_s = 0.0;
-  if (r.t_unix_s) {
-    age_s = unix_now - *r.t_unix_s;
-    if (age_s > kLocalizeHistoryS)
-      throw std::invalid_argument("t_unix_s is " + std::to_string(age_s) + " s old: only the last " +
-                                  std::to_string(kLocalizeHistoryS) + " s of attitude are kept");
-    if (age_s < -0.2)
-      throw std::invalid_argument("t_unix_s is " + std::to_string(-age_s) +
-                                  " s in the future: is the AI computer's clock synchronised with this one?");
-    age_s = std::max(age_s, 0.0);
-  }
+  const auto age = localize::request_age(r.t_unix_s, unix_now, kLocalizeHistoryS);
+  if (!age.error.empty()) throw std::invalid_argument(age.error);
+  const double age_s = age.age_s;
   const double t = now - age_s;
   const auto out = pipeline_->gps_output(t);  // the seqlocked predictor: safe from any thread
   if (!initialized_flag_.load() || !out.valid) throw std::invalid_argument("no valid position estimate now");
