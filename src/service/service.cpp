@@ -234,7 +234,7 @@ nlohmann::json Service::localize(const api::LocalizeRequest& r) {
     off_sigma = heading_offset_sigma_now_rad_;
   }
   if (!sample || std::abs(t - sample->att.t_s) > 1.0) throw std::invalid_argument("no recent attitude from the autopilot");
-  const estimation::AttitudeInput* att = &sample->att;
+  const estimation::AttitudeInput& att = sample->att;
   geo::CameraModel cam = camera_cfg_.model;
   if (r.camera == "ai") {
     if (!ai_camera_) throw std::invalid_argument("no AI camera configured (give --ai-camera-config)");
@@ -244,7 +244,7 @@ nlohmann::json Service::localize(const api::LocalizeRequest& r) {
   a.position = out.position;
   const double s2 = 0.5 * out.sigma_h_m * out.sigma_h_m;  // DRMS -> per axis
   a.cov_ned_m2 = Eigen::Vector3d(s2, s2, 9.0).asDiagonal();
-  a.attitude = {att->roll_rad, att->pitch_rad, att->yaw_rad - off};
+  a.attitude = {att.roll_rad, att.pitch_rad, att.yaw_rad - off};
   const double rp = geo::deg2rad(0.5);  // the autopilot's roll/pitch (AHRS datasheet class)
   a.cov_attitude_rad2 = Eigen::Vector3d(rp * rp, rp * rp, std::max(off_sigma, geo::deg2rad(0.5)) * std::max(off_sigma, geo::deg2rad(0.5))).asDiagonal();
   localize::TerrainFn terrain;
@@ -476,7 +476,9 @@ void Service::on_attitude(const fc::AttitudeSample& s) {
   {
     std::lock_guard lock(att_mutex_);
     att_recent_.push_back({{s.t_s, s.roll_rad, s.pitch_rad, s.yaw_rad}, std::nullopt});
-    while (att_recent_.size() > 2 && att_recent_.front().att.t_s < s.t_s - kLocalizeHistoryS - 0.5) att_recent_.pop_front();
+    // By time, and by count in case the stamps stop advancing (a clamped clock): 2 s at 200 Hz.
+    while (att_recent_.size() > 400 || (att_recent_.size() > 2 && att_recent_.front().att.t_s < s.t_s - kLocalizeHistoryS - 0.5))
+      att_recent_.pop_front();
     if (initialized_) {
       heading_offset_now_rad_ = pipeline_->heading_offset_rad();
       heading_offset_sigma_now_rad_ = pipeline_->heading_offset_sigma_rad();
